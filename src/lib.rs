@@ -1,0 +1,14 @@
+//! roundview: RounD recordings, the maneuver-anchor trajectory predictor of Hasan et al.
+//! (2021), MCAP conversion, replay into Rerun recordings, and failure-case triage.
+//!
+//! The modules follow the data flow: [`round`] (the RounD format) and [`site`] (the
+//! roundabout as data) are the foundation; [`synth`] simulates recordings in the RounD
+//! format; [`summary`] describes a recording; [`config`] holds the method's constants.
+#![deny(missing_docs)]
+
+pub mod cli;
+pub mod config;
+pub mod round;
+pub mod site;
+pub mod summary;
+pub mod synth;
