@@ -1,0 +1,90 @@
+//! Number formatting as RounD writes it: 4 decimals for measured values, the shortest exact
+//! form for metadata that needs full precision.
+
+/// Appends `value` with exactly 4 decimals, like `format!("{value:.4}")` (a negative value
+/// that rounds to zero keeps its sign, "-0.0000", as C's and Python's `%.4f` do).
+pub fn write_fixed4(out: &mut Vec<u8>, value: f64) {
+    let scaled = (value * 1e4).round();
+    if !value.is_finite() || scaled.abs() >= 9.0e15 {
+        out.extend_from_slice(format!("{value:.4}").as_bytes());
+        return;
+    }
+    let mut units = scaled.abs() as u64;
+    if value.is_sign_negative() {
+        out.push(b'-');
+    }
+    let mut digits = [0u8; 24];
+    let mut n = 0;
+    // At least five digits so that the decimal point always has one digit before it.
+    while units > 0 || n < 5 {
+        digits[n] = b'0' + (units % 10) as u8;
+        units /= 10;
+        n += 1;
+    }
+    for i in (0..n).rev() {
+        out.push(digits[i]);
+        if i == 4 {
+            out.push(b'.');
+        }
+    }
+}
+
+/// Appends `value` in its shortest form that reads back exactly.
+pub fn write_shortest(out: &mut Vec<u8>, value: f64) {
+    out.extend_from_slice(format!("{value}").as_bytes());
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn fixed4(v: f64) -> String {
+        let mut out = Vec::new();
+        write_fixed4(&mut out, v);
+        String::from_utf8(out).unwrap()
+    }
+
+    #[test]
+    fn fixed4_matches_std_formatting_on_four_decimal_inputs() {
+        for text in [
+            "0.0000",
+            "-0.0000",
+            "81.5473",
+            "-46.9400",
+            "359.9999",
+            "0.0001",
+            "-0.0001",
+            "12345.6789",
+            "-3.1000",
+            "7.0000",
+        ] {
+            let v: f64 = text.parse().unwrap();
+            assert_eq!(fixed4(v), text);
+            assert_eq!(fixed4(v), format!("{v:.4}"));
+        }
+    }
+
+    #[test]
+    fn fixed4_rounds_like_std_away_from_ties() {
+        for v in [
+            1.23456,
+            -1.23456,
+            0.00004,
+            -0.00004,
+            99.99996,
+            1e9 + 0.12345,
+        ] {
+            assert_eq!(fixed4(v), format!("{v:.4}"), "{v}");
+        }
+    }
+
+    #[test]
+    fn shortest_reads_back_exactly() {
+        for v in [0.0101362, 25.0, 50.765839, 294176.5] {
+            let mut out = Vec::new();
+            write_shortest(&mut out, v);
+            let back: f64 = String::from_utf8(out).unwrap().parse().unwrap();
+            assert_eq!(back, v);
+        }
+    }
+}

@@ -1,0 +1,177 @@
+//! The RounD schema: the columns of the three CSV files, their types, and the road-user
+//! classes (ROUND_FORMAT.md).
+
+use serde::{Deserialize, Serialize};
+
+/// The type of a CSV column as RounD writes it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ColumnKind {
+    /// An integer (ids, frames, counts).
+    Int,
+    /// A float written with 4 decimals.
+    Float,
+    /// A float written with full precision (geographic and scale metadata).
+    PreciseFloat,
+    /// A word (class, weekday).
+    Text,
+}
+
+/// A column of a RounD CSV file.
+#[derive(Debug, Clone, Copy)]
+pub struct Column {
+    /// The header name, exactly as in RounD.
+    pub name: &'static str,
+    /// How the column is typed and written.
+    pub kind: ColumnKind,
+}
+
+const fn col(name: &'static str, kind: ColumnKind) -> Column {
+    Column { name, kind }
+}
+
+use ColumnKind::{Float, Int, PreciseFloat, Text};
+
+/// Columns of `XX_recordingMeta.csv`, in order.
+pub const RECORDING_META_COLUMNS: [Column; 15] = [
+    col("recordingId", Int),
+    col("locationId", Int),
+    col("frameRate", PreciseFloat),
+    col("speedLimit", Float),
+    col("weekday", Text),
+    col("startTime", Int),
+    col("duration", Float),
+    col("numTracks", Int),
+    col("numVehicles", Int),
+    col("numVRUs", Int),
+    col("latLocation", PreciseFloat),
+    col("lonLocation", PreciseFloat),
+    col("xUtmOrigin", PreciseFloat),
+    col("yUtmOrigin", PreciseFloat),
+    col("orthoPxToMeter", PreciseFloat),
+];
+
+/// Columns of `XX_tracksMeta.csv`, in order.
+pub const TRACKS_META_COLUMNS: [Column; 8] = [
+    col("recordingId", Int),
+    col("trackId", Int),
+    col("initialFrame", Int),
+    col("finalFrame", Int),
+    col("numFrames", Int),
+    col("width", Float),
+    col("length", Float),
+    col("class", Text),
+];
+
+/// Columns of `XX_tracks.csv`, in order.
+pub const TRACKS_COLUMNS: [Column; 17] = [
+    col("recordingId", Int),
+    col("trackId", Int),
+    col("frame", Int),
+    col("trackLifetime", Int),
+    col("xCenter", Float),
+    col("yCenter", Float),
+    col("heading", Float),
+    col("width", Float),
+    col("length", Float),
+    col("xVelocity", Float),
+    col("yVelocity", Float),
+    col("xAcceleration", Float),
+    col("yAcceleration", Float),
+    col("lonVelocity", Float),
+    col("latVelocity", Float),
+    col("lonAcceleration", Float),
+    col("latAcceleration", Float),
+];
+
+/// The class of a road user, as RounD's `class` column names it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum AgentClass {
+    /// Passenger car.
+    Car,
+    /// Van.
+    Van,
+    /// Truck (inD's `truck_bus` reads as this).
+    Truck,
+    /// Bus.
+    Bus,
+    /// Truck with trailer, or car with trailer.
+    Trailer,
+    /// Motorcycle (a vulnerable road user in RounD's counts).
+    Motorcycle,
+    /// Bicycle.
+    Bicycle,
+    /// Pedestrian.
+    Pedestrian,
+}
+
+impl AgentClass {
+    /// Every class, vehicles first.
+    pub const ALL: [AgentClass; 8] = [
+        AgentClass::Car,
+        AgentClass::Van,
+        AgentClass::Truck,
+        AgentClass::Bus,
+        AgentClass::Trailer,
+        AgentClass::Motorcycle,
+        AgentClass::Bicycle,
+        AgentClass::Pedestrian,
+    ];
+
+    /// The word RounD writes for this class.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            AgentClass::Car => "car",
+            AgentClass::Van => "van",
+            AgentClass::Truck => "truck",
+            AgentClass::Bus => "bus",
+            AgentClass::Trailer => "trailer",
+            AgentClass::Motorcycle => "motorcycle",
+            AgentClass::Bicycle => "bicycle",
+            AgentClass::Pedestrian => "pedestrian",
+        }
+    }
+
+    /// Parses RounD's word for a class; accepts inD's `truck_bus` as a truck.
+    pub fn parse(word: &str) -> Option<AgentClass> {
+        let class = match word {
+            "car" => AgentClass::Car,
+            "van" => AgentClass::Van,
+            "truck" | "truck_bus" => AgentClass::Truck,
+            "bus" => AgentClass::Bus,
+            "trailer" => AgentClass::Trailer,
+            "motorcycle" => AgentClass::Motorcycle,
+            "bicycle" => AgentClass::Bicycle,
+            "pedestrian" => AgentClass::Pedestrian,
+            _ => return None,
+        };
+        Some(class)
+    }
+
+    /// Whether RounD counts this class among the vulnerable road users (numVRUs).
+    pub fn is_vru(self) -> bool {
+        matches!(
+            self,
+            AgentClass::Pedestrian | AgentClass::Bicycle | AgentClass::Motorcycle
+        )
+    }
+
+    /// A small integer id (0..8) for class-keyed colours and annotation contexts.
+    pub fn index(self) -> usize {
+        AgentClass::ALL
+            .iter()
+            .position(|c| *c == self)
+            .unwrap_or_default()
+    }
+}
+
+impl std::fmt::Display for AgentClass {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// The header line of a file with these columns (without the line break).
+pub fn header_line(columns: &[Column]) -> String {
+    columns.iter().map(|c| c.name).collect::<Vec<_>>().join(",")
+}

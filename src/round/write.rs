@@ -1,0 +1,136 @@
+//! Writing a [`Recording`] in RounD's format: the same headers, row order and number format
+//! (4 decimals; frame rate, geographic metadata and orthoPxToMeter in full precision), so that
+//! a file in RounD's number format reads and writes back byte for byte.
+
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+
+use super::Recording;
+use super::dataset::RecordingFiles;
+use super::error::RoundError;
+use super::number::{write_fixed4, write_shortest};
+use super::schema::{RECORDING_META_COLUMNS, TRACKS_COLUMNS, TRACKS_META_COLUMNS, header_line};
+
+/// The three CSV files of a recording, as bytes: (recordingMeta, tracksMeta, tracks).
+pub fn recording_to_csv(recording: &Recording) -> (Vec<u8>, Vec<u8>, Vec<u8>) {
+    (
+        recording_meta_csv(recording),
+        tracks_meta_csv(recording),
+        tracks_csv(recording),
+    )
+}
+
+fn push_int(out: &mut Vec<u8>, value: impl std::fmt::Display) {
+    let _ = write!(out, "{value}");
+}
+
+fn recording_meta_csv(recording: &Recording) -> Vec<u8> {
+    let m = &recording.meta;
+    let mut out = header_line(&RECORDING_META_COLUMNS).into_bytes();
+    out.push(b'\n');
+    push_int(&mut out, m.recording_id);
+    out.push(b',');
+    push_int(&mut out, m.location_id);
+    out.push(b',');
+    write_shortest(&mut out, m.frame_rate_hz);
+    out.push(b',');
+    write_fixed4(&mut out, m.speed_limit_mps);
+    out.push(b',');
+    out.extend_from_slice(m.weekday.as_bytes());
+    out.push(b',');
+    push_int(&mut out, m.start_time_h);
+    out.push(b',');
+    write_fixed4(&mut out, m.duration_s);
+    for count in [m.num_tracks, m.num_vehicles, m.num_vrus] {
+        out.push(b',');
+        push_int(&mut out, count);
+    }
+    for precise in [
+        m.lat_location_deg,
+        m.lon_location_deg,
+        m.x_utm_origin_m,
+        m.y_utm_origin_m,
+        m.ortho_px_to_meter,
+    ] {
+        out.push(b',');
+        write_shortest(&mut out, precise);
+    }
+    out.push(b'\n');
+    out
+}
+
+fn tracks_meta_csv(recording: &Recording) -> Vec<u8> {
+    let mut out = header_line(&TRACKS_META_COLUMNS).into_bytes();
+    out.push(b'\n');
+    for t in &recording.tracks_meta {
+        let _ = write!(
+            out,
+            "{},{},{},{},{},",
+            recording.meta.recording_id, t.track_id, t.initial_frame, t.final_frame, t.num_frames
+        );
+        write_fixed4(&mut out, t.width_m);
+        out.push(b',');
+        write_fixed4(&mut out, t.length_m);
+        out.push(b',');
+        out.extend_from_slice(t.class.as_str().as_bytes());
+        out.push(b'\n');
+    }
+    out
+}
+
+fn tracks_csv(recording: &Recording) -> Vec<u8> {
+    let tracks = &recording.tracks;
+    let mut out = Vec::with_capacity(tracks.len() * 130 + 256);
+    out.extend_from_slice(header_line(&TRACKS_COLUMNS).as_bytes());
+    out.push(b'\n');
+    let floats = tracks.float_columns();
+    let id = recording.meta.recording_id;
+    for row in 0..tracks.len() {
+        let _ = write!(
+            out,
+            "{id},{},{},{}",
+            tracks.track_id[row], tracks.frame[row], tracks.track_lifetime[row]
+        );
+        for column in &floats {
+            out.push(b',');
+            write_fixed4(&mut out, column[row]);
+        }
+        out.push(b'\n');
+    }
+    out
+}
+
+/// Writes `bytes` to `path` through a temporary file in the same folder, so that `path` is
+/// either the old file or the complete new one.
+pub(crate) fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), RoundError> {
+    let tmp = temporary_path(path);
+    let result = std::fs::write(&tmp, bytes).and_then(|()| std::fs::rename(&tmp, path));
+    result.map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        RoundError::io(path, e)
+    })
+}
+
+fn temporary_path(path: &Path) -> PathBuf {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    path.with_file_name(format!(".{name}.tmp"))
+}
+
+/// Writes the recording's four files into `data_dir` (created if needed) as
+/// `XX_recordingMeta.csv`, `XX_tracksMeta.csv`, `XX_tracks.csv` and `XX_background.png`.
+pub fn write_recording(
+    recording: &Recording,
+    data_dir: &Path,
+) -> Result<RecordingFiles, RoundError> {
+    std::fs::create_dir_all(data_dir).map_err(|e| RoundError::io(data_dir, e))?;
+    let files = RecordingFiles::in_dir(data_dir, recording.meta.recording_id);
+    let (recording_meta, tracks_meta, tracks) = recording_to_csv(recording);
+    write_atomically(&files.tracks, &tracks)?;
+    write_atomically(&files.tracks_meta, &tracks_meta)?;
+    write_atomically(&files.background, &recording.background_png)?;
+    write_atomically(&files.recording_meta, &recording_meta)?;
+    Ok(files)
+}
