@@ -1,0 +1,145 @@
+//! The traffic simulator: realistic synthetic recordings of a roundabout in exactly the RounD
+//! format, since the real dataset cannot be shipped.
+//!
+//! Vehicles arrive on every arm (Poisson), follow smooth routes from the view's edge through
+//! the ring to their exit (or over a right-turn bypass), follow each other with the
+//! Intelligent Driver Model, slow for curves, yield at the entries with a per-driver critical
+//! gap, queue, circulate counter-clockwise on the inner or outer lane and leave the view.
+//! Pedestrians use zebra crossings when the traffic lets them; bicycles ride with the cars.
+//! The same site, configuration and seed always give the same recording.
+
+mod config;
+mod path;
+mod routes;
+mod traffic;
+
+pub use config::{ClassShares, IdmConfig, SynthConfig};
+pub use path::{Path, Pose};
+pub use routes::{Network, Route, Turn};
+
+use crate::round::{Recording, RecordingMeta, TrackMeta, Tracks};
+use crate::site::{Site, SiteError, render_background_png};
+
+/// Errors of the simulator.
+#[derive(Debug, thiserror::Error)]
+pub enum SynthError {
+    /// A configuration value is out of range.
+    #[error("invalid simulator configuration: {0}")]
+    Config(String),
+    /// The site cannot be used (its background cannot be rendered, it has no routes).
+    #[error(transparent)]
+    Site(#[from] SiteError),
+    /// The site offers nothing to drive on.
+    #[error("site {0} has no drivable route (it needs arms with entry and exit lanes)")]
+    NoRoutes(String),
+}
+
+fn round4(v: f64) -> f64 {
+    let r = (v * 1e4).round() / 1e4;
+    if r == 0.0 { 0.0 } else { r }
+}
+
+/// Simulates a recording of `config.duration_s` at `site`.
+pub fn simulate(site: &Site, config: &SynthConfig) -> Result<Recording, SynthError> {
+    config
+        .validate(site.arms.len())
+        .map_err(SynthError::Config)?;
+    let network = Network::new(site);
+    if network.routes.is_empty() {
+        return Err(SynthError::NoRoutes(site.name.clone()));
+    }
+    let last_frame = (config.duration_s * config.frame_rate_hz).round() as u32;
+    let mut simulation = traffic::Simulation::new(site, &network, config);
+    simulation.run(last_frame);
+
+    let mut tracks = Tracks::default();
+    let mut tracks_meta = Vec::new();
+    for (id, log) in simulation
+        .tracks
+        .iter()
+        .filter(|t| !t.rows.is_empty())
+        .enumerate()
+    {
+        let (width_m, length_m) = (round4(log.width_m), round4(log.length_m));
+        let initial_frame = log.rows[0].frame;
+        for (lifetime, row) in log.rows.iter().enumerate() {
+            tracks.track_id.push(id as u32);
+            tracks.frame.push(row.frame);
+            tracks.track_lifetime.push(lifetime as u32);
+            for (column, value) in tracks.float_columns_mut().into_iter().zip(row.values) {
+                column.push(round4(value));
+            }
+            // The heading lies in [0, 360) also after rounding.
+            if let Some(h) = tracks.heading_deg.last_mut().filter(|h| **h >= 360.0) {
+                *h -= 360.0;
+            }
+            if let (Some(w), Some(l)) = (tracks.width_m.last_mut(), tracks.length_m.last_mut()) {
+                *w = width_m;
+                *l = length_m;
+            }
+        }
+        tracks_meta.push(TrackMeta {
+            track_id: id as u32,
+            initial_frame,
+            final_frame: initial_frame + log.rows.len() as u32 - 1,
+            num_frames: log.rows.len() as u32,
+            width_m,
+            length_m,
+            class: log.class,
+        });
+    }
+    let num_vrus = tracks_meta.iter().filter(|t| t.class.is_vru()).count() as u32;
+    let meta = RecordingMeta {
+        recording_id: config.recording_id,
+        location_id: site.location_id,
+        frame_rate_hz: config.frame_rate_hz,
+        speed_limit_mps: round4(site.speed_limit_mps),
+        weekday: config.weekday.clone(),
+        start_time_h: config.start_time_h,
+        duration_s: round4(f64::from(last_frame) / config.frame_rate_hz),
+        num_tracks: tracks_meta.len() as u32,
+        num_vehicles: tracks_meta.len() as u32 - num_vrus,
+        num_vrus,
+        lat_location_deg: site.lat_location_deg,
+        lon_location_deg: site.lon_location_deg,
+        x_utm_origin_m: site.x_utm_origin_m,
+        y_utm_origin_m: site.y_utm_origin_m,
+        ortho_px_to_meter: site.image.ortho_px_to_meter,
+    };
+    let background_png = render_background_png(site)?;
+    Ok(Recording::from_parts(
+        meta,
+        tracks_meta,
+        tracks,
+        background_png,
+    ))
+}
+
+/// Counts of the classes in a recording, in [`AgentClass::ALL`] order.
+pub fn class_counts(recording: &Recording) -> [usize; 8] {
+    let mut counts = [0; 8];
+    for t in &recording.tracks_meta {
+        counts[t.class.index()] += 1;
+    }
+    counts
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_short_simulation_is_deterministic_and_valid() {
+        let site = Site::neuweiler();
+        let config = SynthConfig {
+            duration_s: 20.0,
+            warm_up_s: 30.0,
+            ..SynthConfig::default()
+        };
+        let a = simulate(&site, &config).unwrap();
+        let b = simulate(&site, &config).unwrap();
+        assert_eq!(a, b);
+        assert!(a.num_tracks() > 5, "{} tracks", a.num_tracks());
+        assert_eq!(a.meta.last_frame(), 500);
+    }
+}
