@@ -1,0 +1,57 @@
+//! `roundview inspect`: summarise recordings.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::Args;
+
+use crate::config::MethodConfig;
+use crate::round::{read_recording, resolve_recordings};
+use crate::summary::summarize;
+
+/// Arguments of `roundview inspect`.
+#[derive(Debug, Args)]
+pub struct InspectArgs {
+    /// A dataset folder, its data/ folder, or one file of a recording (XX_tracks.csv).
+    pub input: PathBuf,
+    /// Only these recordings of a folder (comma-separated ids).
+    #[arg(long, value_parser = super::parse_ids)]
+    pub recordings: Option<Vec<u32>>,
+    /// Site file for the zones (default: the embedded Neuweiler site).
+    #[arg(long)]
+    pub site: Option<PathBuf>,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Runs `roundview inspect`.
+pub fn run(args: InspectArgs) -> anyhow::Result<()> {
+    let site = super::load_site(args.site.as_deref())?;
+    let method = MethodConfig::default();
+    let recordings = resolve_recordings(&args.input, args.recordings.as_deref())
+        .with_context(|| format!("failed to find recordings in {}", args.input.display()))?;
+    let mut summaries = Vec::new();
+    for files in &recordings {
+        let recording = read_recording(files)
+            .with_context(|| format!("failed to read recording {:02}", files.recording_id))?;
+        if recording.meta.location_id != site.location_id {
+            anyhow::bail!(
+                "recording {:02} is at location {}, but the site {} is location {}: pass --site with a site file for it",
+                files.recording_id,
+                recording.meta.location_id,
+                site.name,
+                site.location_id
+            );
+        }
+        let summary = summarize(&recording, &site, method.acceleration_threshold_mps2);
+        if !args.json {
+            super::print(&summary.to_string())?;
+        }
+        summaries.push(summary);
+    }
+    if args.json {
+        super::print(&(serde_json::to_string_pretty(&summaries)? + "\n"))?;
+    }
+    Ok(())
+}

@@ -1,0 +1,101 @@
+//! The command line: clap definitions, one file per subcommand that parses, calls the
+//! library and prints. Results go to stdout, diagnostics to stderr; an error prints its
+//! chain once and exits with code 1 (usage errors: 2).
+
+mod inspect;
+mod synth;
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::Context;
+use clap::{Parser, Subcommand};
+
+use crate::site::Site;
+
+/// roundview: RounD recordings, maneuver-anchor trajectory prediction, replay and triage.
+#[derive(Debug, Parser)]
+#[command(name = "roundview", version, about, long_about = None)]
+pub struct Cli {
+    /// Print no progress bars.
+    #[arg(long, short, global = true)]
+    pub quiet: bool,
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Simulate traffic at a roundabout and write a recording in the RounD format.
+    Synth(synth::SynthArgs),
+    /// Summarise recordings: classes, speeds, acceleration classes, zones, routes.
+    Inspect(inspect::InspectArgs),
+}
+
+/// Runs the command line and returns the process's exit code.
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(error) if is_broken_pipe(&error) => ExitCode::SUCCESS,
+        Err(error) => {
+            eprintln!("error: {error:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn is_broken_pipe(error: &anyhow::Error) -> bool {
+    error.chain().any(|cause| {
+        cause
+            .downcast_ref::<std::io::Error>()
+            .is_some_and(|e| e.kind() == std::io::ErrorKind::BrokenPipe)
+    })
+}
+
+/// Dispatches a parsed command line.
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    let progress = !cli.quiet;
+    match cli.command {
+        Command::Synth(args) => synth::run(args, progress),
+        Command::Inspect(args) => inspect::run(args),
+    }
+}
+
+/// Loads a site file, or the embedded Neuweiler site when none is given.
+pub(crate) fn load_site(path: Option<&Path>) -> anyhow::Result<Site> {
+    match path {
+        Some(path) => Site::load(path).context("failed to load the site file"),
+        None => Ok(Site::neuweiler()),
+    }
+}
+
+/// Writes text to stdout, reporting a closed pipe as an error the caller can recognise.
+pub(crate) fn print(text: &str) -> anyhow::Result<()> {
+    let mut out = std::io::stdout().lock();
+    out.write_all(text.as_bytes())?;
+    out.flush()?;
+    Ok(())
+}
+
+/// Parses a comma-separated list of recording ids ("2,3,10").
+pub(crate) fn parse_ids(text: &str) -> Result<Vec<u32>, String> {
+    text.split(',')
+        .map(|part| {
+            part.trim()
+                .parse::<u32>()
+                .map_err(|_| format!("`{part}` is not a recording id (expected e.g. 2,3,10)"))
+        })
+        .collect()
+}
+
+/// A path shown to the user relative to the current folder when it lies inside it.
+pub(crate) fn shown(path: &Path) -> PathBuf {
+    std::env::current_dir()
+        .ok()
+        .and_then(|cwd| path.strip_prefix(cwd).ok().map(Path::to_path_buf))
+        .unwrap_or_else(|| path.to_path_buf())
+}

@@ -1,0 +1,313 @@
+//! What a user wants to know first about a recording: its size, its road users, speeds on the
+//! approaches and in the ring, how often vehicles keep, lose or gain speed, the zones they
+//! visit and the entry -> exit matrix. `roundview inspect` prints it; it is also how the
+//! simulator's realism is shown.
+
+use std::collections::BTreeMap;
+use std::fmt;
+
+use serde::Serialize;
+
+use crate::config::AccelerationClass;
+use crate::round::{AgentClass, Recording};
+use crate::site::{Site, ZoneId, ZoneKind};
+
+/// The summary of one recording.
+#[derive(Debug, Clone, Serialize)]
+pub struct RecordingSummary {
+    /// Recording id.
+    pub recording_id: u32,
+    /// Location id.
+    pub location_id: u32,
+    /// Duration in s.
+    pub duration_s: f64,
+    /// Frame rate in Hz.
+    pub frame_rate_hz: f64,
+    /// Rows of the tracks file.
+    pub rows: usize,
+    /// Tracks per class, in [`AgentClass::ALL`] order.
+    pub tracks_by_class: Vec<(AgentClass, usize)>,
+    /// Median vehicle speed on entry lanes, in the ring and on exit lanes, m/s.
+    pub median_speed_mps: SpeedsByArea,
+    /// Share of vehicle rows per acceleration class.
+    pub acceleration_shares: Vec<(AccelerationClass, f64)>,
+    /// Vehicle rows per zone (ascending id); rows in no zone under `None`.
+    pub rows_by_zone: Vec<(Option<ZoneId>, usize)>,
+    /// Arm names, the order of the matrix.
+    pub arms: Vec<String>,
+    /// Vehicle tracks from entry arm (row) to exit arm (column).
+    pub entry_exit: Vec<Vec<usize>>,
+    /// Vehicle tracks whose entry or exit is outside the view or unknown.
+    pub incomplete_routes: usize,
+    /// Median time a vehicle track is in view, s.
+    pub median_track_duration_s: f64,
+    /// Share of vehicle rows with |lonAcceleration| above 3 m/s^2.
+    pub hard_acceleration_share: f64,
+    /// Pairs of road users, one of them a vehicle, whose bounding boxes overlap in at least
+    /// one frame (pedestrians walking in groups may touch each other).
+    pub overlapping_pairs: usize,
+}
+
+/// Median speeds by area, m/s (NaN where no row is there).
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct SpeedsByArea {
+    /// On the entry lanes.
+    pub approach: f64,
+    /// In the ring.
+    pub ring: f64,
+    /// On the exit lanes.
+    pub exit: f64,
+    /// When a vehicle comes into view (first row of tracks that start after frame 0).
+    pub arrival: f64,
+}
+
+fn median(values: &mut [f64]) -> f64 {
+    if values.is_empty() {
+        return f64::NAN;
+    }
+    let mid = values.len() / 2;
+    let (_, m, _) = values.select_nth_unstable_by(mid, f64::total_cmp);
+    *m
+}
+
+/// Summarises a recording, with zones from `site`.
+pub fn summarize(
+    recording: &Recording,
+    site: &Site,
+    acceleration_threshold_mps2: f64,
+) -> RecordingSummary {
+    let tracks = &recording.tracks;
+    let mut by_class = [0usize; 8];
+    let (mut approach, mut ring, mut exit) = (Vec::new(), Vec::new(), Vec::new());
+    let mut acceleration = [0usize; 3];
+    let mut zones: BTreeMap<Option<ZoneId>, usize> = BTreeMap::new();
+    let arms: Vec<String> = site.arms.iter().map(|a| a.name.clone()).collect();
+    let mut entry_exit = vec![vec![0usize; arms.len()]; arms.len()];
+    let mut incomplete = 0;
+    let mut durations = Vec::new();
+    let mut arrival = Vec::new();
+    let mut hard = 0usize;
+    let arm_index = |name: &str| site.arms.iter().position(|a| a.name == name);
+    for (track, rows) in recording.tracks_meta.iter().zip(&recording.track_rows) {
+        by_class[track.class.index()] += 1;
+        if track.class.is_vru() {
+            continue;
+        }
+        durations.push(f64::from(track.num_frames) / recording.meta.frame_rate_hz);
+        if track.initial_frame > 0 {
+            arrival.push(tracks.speed_mps(rows.start));
+        }
+        let (mut entry_arm, mut exit_arm) = (None, None);
+        for row in rows.clone() {
+            let zone = site.zone_at(tracks.x_m[row], tracks.y_m[row]);
+            *zones.entry(zone).or_default() += 1;
+            let class = AccelerationClass::of(
+                tracks.lon_acceleration_mps2[row],
+                acceleration_threshold_mps2,
+            );
+            acceleration[class as usize] += 1;
+            hard += usize::from(tracks.lon_acceleration_mps2[row].abs() > 3.0);
+            let speed = tracks.speed_mps(row);
+            let Some(zone) = zone else { continue };
+            match site.zone_kind(zone) {
+                Some(ZoneKind::Entry) => {
+                    approach.push(speed);
+                    if entry_arm.is_none() {
+                        entry_arm = site.arm_of_lane(zone).and_then(|a| arm_index(&a.name));
+                    }
+                }
+                Some(ZoneKind::Bypass) if entry_arm.is_none() => {
+                    entry_arm = site
+                        .lanes
+                        .iter()
+                        .find(|l| l.zone == zone && l.kind == crate::site::LaneKind::Bypass)
+                        .and_then(|l| arm_index(&l.arm));
+                }
+                Some(ZoneKind::Ring) => ring.push(speed),
+                Some(ZoneKind::Exit) => {
+                    exit.push(speed);
+                    exit_arm = site.arm_of_lane(zone).and_then(|a| arm_index(&a.name));
+                }
+                _ => {}
+            }
+        }
+        match (entry_arm, exit_arm) {
+            (Some(from), Some(to)) => entry_exit[from][to] += 1,
+            _ => incomplete += 1,
+        }
+    }
+    let vehicle_rows: usize = acceleration.iter().sum();
+    RecordingSummary {
+        recording_id: recording.meta.recording_id,
+        location_id: recording.meta.location_id,
+        duration_s: recording.meta.duration_s,
+        frame_rate_hz: recording.meta.frame_rate_hz,
+        rows: tracks.len(),
+        tracks_by_class: AgentClass::ALL
+            .iter()
+            .map(|c| (*c, by_class[c.index()]))
+            .collect(),
+        median_speed_mps: SpeedsByArea {
+            approach: median(&mut approach),
+            ring: median(&mut ring),
+            exit: median(&mut exit),
+            arrival: median(&mut arrival),
+        },
+        acceleration_shares: AccelerationClass::ALL
+            .iter()
+            .map(|c| {
+                (
+                    *c,
+                    acceleration[*c as usize] as f64 / vehicle_rows.max(1) as f64,
+                )
+            })
+            .collect(),
+        rows_by_zone: zones.into_iter().collect(),
+        arms,
+        entry_exit,
+        incomplete_routes: incomplete,
+        median_track_duration_s: median(&mut durations),
+        hard_acceleration_share: hard as f64 / vehicle_rows.max(1) as f64,
+        overlapping_pairs: overlapping_pairs(recording),
+    }
+}
+
+/// Corners of a road user's bounding box at a row.
+fn corners(recording: &Recording, row: usize) -> [[f64; 2]; 4] {
+    let t = &recording.tracks;
+    let (s, c) = t.heading_deg[row].to_radians().sin_cos();
+    let (hl, hw) = (t.length_m[row] / 2.0, t.width_m[row] / 2.0);
+    let (x, y) = (t.x_m[row], t.y_m[row]);
+    [(hl, hw), (hl, -hw), (-hl, -hw), (-hl, hw)]
+        .map(|(a, b)| [x + a * c - b * s, y + a * s + b * c])
+}
+
+/// Whether two convex quadrilaterals overlap (separating axis test).
+fn boxes_overlap(a: &[[f64; 2]; 4], b: &[[f64; 2]; 4]) -> bool {
+    for shape in [a, b] {
+        for i in 0..4 {
+            let (p, q) = (shape[i], shape[(i + 1) % 4]);
+            let axis = [q[1] - p[1], p[0] - q[0]];
+            let project = |box_: &[[f64; 2]; 4]| {
+                box_.iter()
+                    .map(|v| v[0] * axis[0] + v[1] * axis[1])
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), d| {
+                        (lo.min(d), hi.max(d))
+                    })
+            };
+            let (a_lo, a_hi) = project(a);
+            let (b_lo, b_hi) = project(b);
+            if a_hi < b_lo || b_hi < a_lo {
+                return false;
+            }
+        }
+    }
+    true
+}
+
+/// Counts the pairs of tracks whose boxes overlap in some frame.
+fn overlapping_pairs(recording: &Recording) -> usize {
+    let t = &recording.tracks;
+    let mut by_frame: Vec<(u32, usize)> = (0..t.len()).map(|row| (t.frame[row], row)).collect();
+    by_frame.sort_unstable();
+    let mut pairs = std::collections::BTreeSet::new();
+    for group in by_frame.chunk_by(|a, b| a.0 == b.0) {
+        for (i, &(_, a)) in group.iter().enumerate() {
+            for &(_, b) in &group[i + 1..] {
+                let reach =
+                    (t.length_m[a] + t.length_m[b]) / 2.0 + (t.width_m[a] + t.width_m[b]) / 2.0;
+                let class = |row: usize| recording.tracks_meta[t.track_id[row] as usize].class;
+                if class(a) == AgentClass::Pedestrian && class(b) == AgentClass::Pedestrian {
+                    continue;
+                }
+                if (t.x_m[a] - t.x_m[b]).hypot(t.y_m[a] - t.y_m[b]) > reach {
+                    continue;
+                }
+                if boxes_overlap(&corners(recording, a), &corners(recording, b)) {
+                    pairs.insert((t.track_id[a], t.track_id[b]));
+                }
+            }
+        }
+    }
+    pairs.len()
+}
+
+impl fmt::Display for RecordingSummary {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let tracks: usize = self.tracks_by_class.iter().map(|(_, n)| n).sum();
+        writeln!(
+            f,
+            "recording {:02} (location {}): {:.1} s at {} Hz, {} tracks, {} rows",
+            self.recording_id,
+            self.location_id,
+            self.duration_s,
+            self.frame_rate_hz,
+            tracks,
+            self.rows
+        )?;
+        let classes: Vec<String> = self
+            .tracks_by_class
+            .iter()
+            .filter(|(_, n)| *n > 0)
+            .map(|(c, n)| format!("{c} {n}"))
+            .collect();
+        writeln!(f, "  tracks by class: {}", classes.join(", "))?;
+        writeln!(
+            f,
+            "  median time in view per vehicle: {:.1} s",
+            self.median_track_duration_s
+        )?;
+        let s = self.median_speed_mps;
+        writeln!(
+            f,
+            "  median vehicle speed: on arrival {:.1} m/s, approach lanes {:.1} m/s, ring {:.1} m/s, exit {:.1} m/s",
+            s.arrival, s.approach, s.ring, s.exit
+        )?;
+        let shares: Vec<String> = self
+            .acceleration_shares
+            .iter()
+            .map(|(c, share)| format!("{} {:.1} %", c.as_str(), 100.0 * share))
+            .collect();
+        writeln!(
+            f,
+            "  vehicle rows by acceleration class: {}",
+            shares.join(", ")
+        )?;
+        writeln!(
+            f,
+            "  vehicle rows with |lonAcceleration| > 3 m/s^2: {:.2} %; overlapping pairs with a vehicle: {}",
+            100.0 * self.hard_acceleration_share,
+            self.overlapping_pairs
+        )?;
+        let zones: Vec<String> = self
+            .rows_by_zone
+            .iter()
+            .map(|(z, n)| match z {
+                Some(z) => format!("{z}:{n}"),
+                None => format!("none:{n}"),
+            })
+            .collect();
+        writeln!(f, "  vehicle rows by zone: {}", zones.join(" "))?;
+        writeln!(
+            f,
+            "  entry -> exit (vehicle tracks; rows enter, columns exit):"
+        )?;
+        write!(f, "         ")?;
+        for arm in &self.arms {
+            write!(f, "{arm:>6}")?;
+        }
+        writeln!(f)?;
+        for (from, row) in self.arms.iter().zip(&self.entry_exit) {
+            write!(f, "    {from:>4} ")?;
+            for n in row {
+                write!(f, "{n:>6}")?;
+            }
+            writeln!(f)?;
+        }
+        writeln!(
+            f,
+            "  vehicle tracks with entry or exit out of view: {}",
+            self.incomplete_routes
+        )
+    }
+}
