@@ -6,9 +6,11 @@
 //! format; [`summary`] describes a recording; [`config`] holds the method's constants.
 #![deny(missing_docs)]
 
+pub mod bag;
 pub mod cli;
 pub mod config;
 pub mod round;
 pub mod site;
+pub mod style;
 pub mod summary;
 pub mod synth;

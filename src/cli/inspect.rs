@@ -15,7 +15,7 @@ pub struct InspectArgs {
     /// A dataset folder, its data/ folder, or one file of a recording (XX_tracks.csv).
     pub input: PathBuf,
     /// Only these recordings of a folder (comma-separated ids).
-    #[arg(long, value_parser = super::parse_ids)]
+    #[arg(long, value_delimiter = ',')]
     pub recordings: Option<Vec<u32>>,
     /// Site file for the zones (default: the embedded Neuweiler site).
     #[arg(long)]

@@ -2,6 +2,9 @@
 //! library and prints. Results go to stdout, diagnostics to stderr; an error prints its
 //! chain once and exits with code 1 (usage errors: 2).
 
+mod convert;
+mod export;
+mod info;
 mod inspect;
 mod synth;
 
@@ -33,6 +36,12 @@ pub enum Command {
     Synth(synth::SynthArgs),
     /// Summarise recordings: classes, speeds, acceleration classes, zones, routes.
     Inspect(inspect::InspectArgs),
+    /// Convert RounD recordings to MCAP (lossless, Foxglove-ready, self-contained).
+    Convert(convert::ConvertArgs),
+    /// Write the RounD files of an MCAP recording back.
+    Export(export::ExportArgs),
+    /// Show what an MCAP recording holds.
+    Info(info::InfoArgs),
 }
 
 /// Runs the command line and returns the process's exit code.
@@ -62,6 +71,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Synth(args) => synth::run(args, progress),
         Command::Inspect(args) => inspect::run(args),
+        Command::Convert(args) => convert::run(args, progress),
+        Command::Export(args) => export::run(args),
+        Command::Info(args) => info::run(args),
     }
 }
 
@@ -73,23 +85,26 @@ pub(crate) fn load_site(path: Option<&Path>) -> anyhow::Result<Site> {
     }
 }
 
+/// A progress bar on stderr, or none when progress is off.
+pub(crate) fn progress_bar(enabled: bool, message: &str) -> Option<indicatif::ProgressBar> {
+    enabled.then(|| {
+        let bar = indicatif::ProgressBar::new(0);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} frames ({eta})")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+                .progress_chars("=> "),
+        );
+        bar.set_message(message.to_string());
+        bar
+    })
+}
+
 /// Writes text to stdout, reporting a closed pipe as an error the caller can recognise.
 pub(crate) fn print(text: &str) -> anyhow::Result<()> {
     let mut out = std::io::stdout().lock();
     out.write_all(text.as_bytes())?;
     out.flush()?;
     Ok(())
-}
-
-/// Parses a comma-separated list of recording ids ("2,3,10").
-pub(crate) fn parse_ids(text: &str) -> Result<Vec<u32>, String> {
-    text.split(',')
-        .map(|part| {
-            part.trim()
-                .parse::<u32>()
-                .map_err(|_| format!("`{part}` is not a recording id (expected e.g. 2,3,10)"))
-        })
-        .collect()
 }
 
 /// A path shown to the user relative to the current folder when it lies inside it.

@@ -21,11 +21,14 @@ pub use dataset::{DatasetFolder, RecordingFiles, resolve_recordings};
 pub use error::{FormatError, Problem, RoundError};
 pub use number::{write_fixed4, write_shortest};
 pub use read::read_recording;
+pub use read::{read_recording_meta_file, recording_meta_from_fields};
 pub use schema::{
     AgentClass, Column, ColumnKind, RECORDING_META_COLUMNS, TRACKS_COLUMNS, TRACKS_META_COLUMNS,
     header_line,
 };
-pub use write::{recording_to_csv, write_recording};
+pub use write::{
+    recording_meta_fields, recording_to_csv, temporary_path, write_atomically, write_recording,
+};
 
 /// The one row of `XX_recordingMeta.csv`.
 #[derive(Debug, Clone, PartialEq)]

@@ -57,6 +57,11 @@ fn positive(table: &Table, name: &str, values: &[f64]) -> Result<(), RoundError>
     }
 }
 
+/// Reads and validates only a recording's `XX_recordingMeta.csv`.
+pub fn read_recording_meta_file(path: &Path) -> Result<RecordingMeta, RoundError> {
+    read_recording_meta(path)
+}
+
 fn read_recording_meta(path: &Path) -> Result<RecordingMeta, RoundError> {
     let table = Table::read(path, &RECORDING_META_COLUMNS)?;
     if table.len() != 1 {
@@ -331,4 +336,50 @@ fn read_background(path: &Path) -> Result<Vec<u8>, RoundError> {
         ));
     }
     Ok(bytes)
+}
+
+/// Parses the recordingMeta row from (column, text) pairs, as roundview stores it in MCAP
+/// metadata; the error names the column and what it holds.
+pub fn recording_meta_from_fields(
+    fields: &std::collections::BTreeMap<String, String>,
+) -> Result<RecordingMeta, String> {
+    let text = |name: &str| -> Result<&str, String> {
+        fields
+            .get(name)
+            .map(String::as_str)
+            .ok_or_else(|| format!("missing field {name}"))
+    };
+    let int = |name: &str| -> Result<u32, String> {
+        let value = text(name)?;
+        value
+            .parse()
+            .map_err(|_| format!("{name}: expected a non-negative integer, found `{value}`"))
+    };
+    let float = |name: &str| -> Result<f64, String> {
+        let value = text(name)?;
+        match value.parse::<f64>() {
+            Ok(v) if v.is_finite() => Ok(v),
+            _ => Err(format!("{name}: expected a finite number, found `{value}`")),
+        }
+    };
+    let start = text("startTime")?;
+    Ok(RecordingMeta {
+        recording_id: int("recordingId")?,
+        location_id: int("locationId")?,
+        frame_rate_hz: float("frameRate")?,
+        speed_limit_mps: float("speedLimit")?,
+        weekday: text("weekday")?.to_string(),
+        start_time_h: start
+            .parse()
+            .map_err(|_| format!("startTime: expected an integer, found `{start}`"))?,
+        duration_s: float("duration")?,
+        num_tracks: int("numTracks")?,
+        num_vehicles: int("numVehicles")?,
+        num_vrus: int("numVRUs")?,
+        lat_location_deg: float("latLocation")?,
+        lon_location_deg: float("lonLocation")?,
+        x_utm_origin_m: float("xUtmOrigin")?,
+        y_utm_origin_m: float("yUtmOrigin")?,
+        ortho_px_to_meter: float("orthoPxToMeter")?,
+    })
 }

@@ -5,11 +5,11 @@
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
-use super::Recording;
 use super::dataset::RecordingFiles;
 use super::error::RoundError;
 use super::number::{write_fixed4, write_shortest};
 use super::schema::{RECORDING_META_COLUMNS, TRACKS_COLUMNS, TRACKS_META_COLUMNS, header_line};
+use super::{Recording, RecordingMeta};
 
 /// The three CSV files of a recording, as bytes: (recordingMeta, tracksMeta, tracks).
 pub fn recording_to_csv(recording: &Recording) -> (Vec<u8>, Vec<u8>, Vec<u8>) {
@@ -20,41 +20,43 @@ pub fn recording_to_csv(recording: &Recording) -> (Vec<u8>, Vec<u8>, Vec<u8>) {
     )
 }
 
-fn push_int(out: &mut Vec<u8>, value: impl std::fmt::Display) {
-    let _ = write!(out, "{value}");
+/// The recordingMeta row as (column, text) pairs, in file order and number format.
+pub fn recording_meta_fields(m: &RecordingMeta) -> Vec<(&'static str, String)> {
+    let fixed4 = |v: f64| {
+        let mut out = Vec::new();
+        write_fixed4(&mut out, v);
+        String::from_utf8(out).unwrap_or_default()
+    };
+    let shortest = |v: f64| {
+        let mut out = Vec::new();
+        write_shortest(&mut out, v);
+        String::from_utf8(out).unwrap_or_default()
+    };
+    vec![
+        ("recordingId", m.recording_id.to_string()),
+        ("locationId", m.location_id.to_string()),
+        ("frameRate", shortest(m.frame_rate_hz)),
+        ("speedLimit", fixed4(m.speed_limit_mps)),
+        ("weekday", m.weekday.clone()),
+        ("startTime", m.start_time_h.to_string()),
+        ("duration", fixed4(m.duration_s)),
+        ("numTracks", m.num_tracks.to_string()),
+        ("numVehicles", m.num_vehicles.to_string()),
+        ("numVRUs", m.num_vrus.to_string()),
+        ("latLocation", shortest(m.lat_location_deg)),
+        ("lonLocation", shortest(m.lon_location_deg)),
+        ("xUtmOrigin", shortest(m.x_utm_origin_m)),
+        ("yUtmOrigin", shortest(m.y_utm_origin_m)),
+        ("orthoPxToMeter", shortest(m.ortho_px_to_meter)),
+    ]
 }
 
 fn recording_meta_csv(recording: &Recording) -> Vec<u8> {
-    let m = &recording.meta;
+    let fields = recording_meta_fields(&recording.meta);
     let mut out = header_line(&RECORDING_META_COLUMNS).into_bytes();
     out.push(b'\n');
-    push_int(&mut out, m.recording_id);
-    out.push(b',');
-    push_int(&mut out, m.location_id);
-    out.push(b',');
-    write_shortest(&mut out, m.frame_rate_hz);
-    out.push(b',');
-    write_fixed4(&mut out, m.speed_limit_mps);
-    out.push(b',');
-    out.extend_from_slice(m.weekday.as_bytes());
-    out.push(b',');
-    push_int(&mut out, m.start_time_h);
-    out.push(b',');
-    write_fixed4(&mut out, m.duration_s);
-    for count in [m.num_tracks, m.num_vehicles, m.num_vrus] {
-        out.push(b',');
-        push_int(&mut out, count);
-    }
-    for precise in [
-        m.lat_location_deg,
-        m.lon_location_deg,
-        m.x_utm_origin_m,
-        m.y_utm_origin_m,
-        m.ortho_px_to_meter,
-    ] {
-        out.push(b',');
-        write_shortest(&mut out, precise);
-    }
+    let values: Vec<&str> = fields.iter().map(|(_, v)| v.as_str()).collect();
+    out.extend_from_slice(values.join(",").as_bytes());
     out.push(b'\n');
     out
 }
@@ -102,7 +104,7 @@ fn tracks_csv(recording: &Recording) -> Vec<u8> {
 
 /// Writes `bytes` to `path` through a temporary file in the same folder, so that `path` is
 /// either the old file or the complete new one.
-pub(crate) fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), RoundError> {
+pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), RoundError> {
     let tmp = temporary_path(path);
     let result = std::fs::write(&tmp, bytes).and_then(|()| std::fs::rename(&tmp, path));
     result.map_err(|e| {
@@ -111,7 +113,8 @@ pub(crate) fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), RoundErr
     })
 }
 
-fn temporary_path(path: &Path) -> PathBuf {
+/// The temporary file beside `path` that an atomic write goes through.
+pub fn temporary_path(path: &Path) -> PathBuf {
     let name = path
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())

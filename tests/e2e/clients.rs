@@ -11,7 +11,7 @@ use serde_json::Value;
 use crate::util::short_dataset;
 
 /// The Python interpreter that has the clients installed, if there is one.
-fn python() -> Option<PathBuf> {
+pub fn python() -> Option<PathBuf> {
     match std::env::var_os("ROUNDVIEW_PYTHON") {
         Some(path) => Some(PathBuf::from(path)),
         None if std::env::var_os("CI").is_some() => {
@@ -26,7 +26,8 @@ fn python() -> Option<PathBuf> {
     }
 }
 
-fn script(name: &str) -> PathBuf {
+/// A client script in tests/clients.
+pub fn script(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("tests/clients")
         .join(name)

@@ -1,0 +1,141 @@
+//! Conversion throughput: RounD CSV -> MCAP and back, against polars parsing the same tracks
+//! CSV, measured in the same run (the ratios are what to compare across machines).
+//!
+//! `cargo bench --bench convert [-- DATASET_DIR]`: without a folder it simulates a 15-minute
+//! Neuweiler recording first.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Instant;
+
+use polars::prelude::{CsvReadOptions, DataType, Field, PlSmallStr, Schema, SerReader};
+use roundview::bag::{Bag, write_mcap};
+use roundview::round::{
+    ColumnKind, DatasetFolder, TRACKS_COLUMNS, read_recording, write_recording,
+};
+use roundview::site::Site;
+use roundview::synth::{SynthConfig, simulate};
+
+fn best_of<T>(runs: usize, mut f: impl FnMut() -> T) -> (f64, T) {
+    let mut best = f64::INFINITY;
+    let mut out = None;
+    for _ in 0..runs {
+        let started = Instant::now();
+        let value = f();
+        best = best.min(started.elapsed().as_secs_f64());
+        out = Some(value);
+    }
+    (best, out.expect("at least one run"))
+}
+
+fn polars_parse(path: &std::path::Path) -> usize {
+    let schema: Schema = TRACKS_COLUMNS
+        .iter()
+        .map(|c| {
+            let dtype = if c.kind == ColumnKind::Int {
+                DataType::Int64
+            } else {
+                DataType::Float64
+            };
+            Field::new(PlSmallStr::from_static(c.name), dtype)
+        })
+        .collect();
+    CsvReadOptions::default()
+        .with_has_header(true)
+        .with_schema(Some(Arc::new(schema)))
+        .try_into_reader_with_file_path(Some(path.to_path_buf()))
+        .expect("reader")
+        .finish()
+        .expect("polars parses the tracks file")
+        .height()
+}
+
+fn peak_rss_mb() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmHWM:"))
+                .map(str::to_string)
+        })
+        .and_then(|l| {
+            l.split_whitespace()
+                .nth(1)
+                .and_then(|kb| kb.parse::<f64>().ok())
+        })
+        .map_or(f64::NAN, |kb| kb / 1024.0)
+}
+
+fn main() {
+    let site = Site::neuweiler();
+    let scratch = tempfile::tempdir().expect("temporary folder");
+    let dataset: PathBuf = match std::env::args().nth(1).filter(|a| !a.starts_with("--")) {
+        Some(dir) => PathBuf::from(dir),
+        None => {
+            let recording = simulate(&site, &SynthConfig::default()).expect("simulation");
+            write_recording(&recording, &scratch.path().join("data")).expect("write");
+            scratch.path().to_path_buf()
+        }
+    };
+    let files = DatasetFolder::open(&dataset)
+        .expect("dataset")
+        .select(None)
+        .expect("recordings")[0]
+        .clone();
+    let runs = 5;
+    let (parse_s, rows) = best_of(runs, || polars_parse(&files.tracks));
+    let (read_s, recording) = best_of(runs, || read_recording(&files).expect("read"));
+    let mcap = scratch.path().join("bench.mcap");
+    let (convert_s, stats) = best_of(runs, || {
+        let recording = read_recording(&files).expect("read");
+        write_mcap(&recording, &site, &mcap, &mut |_, _| {}).expect("convert")
+    });
+    let (write_s, _) = best_of(runs, || {
+        write_mcap(&recording, &site, &mcap, &mut |_, _| {}).expect("write")
+    });
+    let out = scratch.path().join("export");
+    let (export_s, _) = best_of(runs, || {
+        let bag = Bag::open(&mcap).expect("open");
+        let back = bag.to_recording().expect("read back");
+        write_recording(&back, &out.join("data")).expect("export")
+    });
+    let minutes = recording.meta.duration_s / 60.0;
+    println!(
+        "tracks file: {rows} rows, {} tracks, {:.0} s",
+        recording.num_tracks(),
+        recording.meta.duration_s
+    );
+    println!(
+        "polars parse of the tracks CSV (baseline): {:.3} s",
+        parse_s
+    );
+    println!(
+        "read + validate the recording:             {:.3} s  ({:.2}x baseline)",
+        read_s,
+        read_s / parse_s
+    );
+    println!(
+        "write MCAP from memory:                    {:.3} s  ({:.2}x baseline)",
+        write_s,
+        write_s / parse_s
+    );
+    println!(
+        "convert (read CSV + write MCAP):           {:.3} s  ({:.2}x baseline, {:.0} rows/s)",
+        convert_s,
+        convert_s / parse_s,
+        rows as f64 / convert_s
+    );
+    println!(
+        "export (read MCAP + write CSV):            {:.3} s  ({:.2}x baseline, {:.2}x convert)",
+        export_s,
+        export_s / parse_s,
+        export_s / convert_s
+    );
+    println!(
+        "MCAP size: {:.1} MB, {:.2} MB per recording-minute, {} messages",
+        stats.bytes as f64 / 1e6,
+        stats.bytes as f64 / 1e6 / minutes,
+        stats.messages
+    );
+    println!("peak memory (VmHWM): {:.0} MB", peak_rss_mb());
+}

@@ -1,0 +1,236 @@
+//! roundview's own lossless messages: every column of the RounD files, as protobuf with a
+//! self-describing schema (a `FileDescriptorSet` built here, so any protobuf-aware MCAP
+//! client decodes them without roundview).
+//!
+//! ```proto
+//! syntax = "proto3";
+//! package roundview;
+//! // The rows of XX_tracks.csv at one frame, column by column.
+//! message TrackFrame {
+//!   uint32 recording_id = 1; uint32 frame = 2;
+//!   repeated uint32 track_id = 3; repeated uint32 track_lifetime = 4;
+//!   repeated double x_center = 5; ... repeated double lat_acceleration = 17;
+//! }
+//! // XX_tracksMeta.csv, column by column.
+//! message TracksMeta {
+//!   uint32 recording_id = 1; repeated uint32 track_id = 2; repeated uint32 initial_frame = 3;
+//!   repeated uint32 final_frame = 4; repeated uint32 num_frames = 5;
+//!   repeated double width = 6; repeated double length = 7; repeated string class = 8;
+//! }
+//! ```
+
+use prost::Message;
+use prost_types::{
+    DescriptorProto, FieldDescriptorProto, FileDescriptorProto, FileDescriptorSet,
+    field_descriptor_proto::{Label, Type},
+};
+
+/// Schema name of [`TrackFrame`].
+pub const TRACK_FRAME_SCHEMA: &str = "roundview.TrackFrame";
+/// Schema name of [`TracksMeta`].
+pub const TRACKS_META_SCHEMA: &str = "roundview.TracksMeta";
+
+/// The rows of `XX_tracks.csv` at one frame, column by column.
+#[derive(Clone, PartialEq, Message)]
+pub struct TrackFrame {
+    /// recordingId.
+    #[prost(uint32, tag = "1")]
+    pub recording_id: u32,
+    /// frame.
+    #[prost(uint32, tag = "2")]
+    pub frame: u32,
+    /// trackId of each row.
+    #[prost(uint32, repeated, tag = "3")]
+    pub track_id: Vec<u32>,
+    /// trackLifetime of each row.
+    #[prost(uint32, repeated, tag = "4")]
+    pub track_lifetime: Vec<u32>,
+    /// xCenter, m.
+    #[prost(double, repeated, tag = "5")]
+    pub x_center: Vec<f64>,
+    /// yCenter, m.
+    #[prost(double, repeated, tag = "6")]
+    pub y_center: Vec<f64>,
+    /// heading, degrees.
+    #[prost(double, repeated, tag = "7")]
+    pub heading: Vec<f64>,
+    /// width, m.
+    #[prost(double, repeated, tag = "8")]
+    pub width: Vec<f64>,
+    /// length, m.
+    #[prost(double, repeated, tag = "9")]
+    pub length: Vec<f64>,
+    /// xVelocity, m/s.
+    #[prost(double, repeated, tag = "10")]
+    pub x_velocity: Vec<f64>,
+    /// yVelocity, m/s.
+    #[prost(double, repeated, tag = "11")]
+    pub y_velocity: Vec<f64>,
+    /// xAcceleration, m/s^2.
+    #[prost(double, repeated, tag = "12")]
+    pub x_acceleration: Vec<f64>,
+    /// yAcceleration, m/s^2.
+    #[prost(double, repeated, tag = "13")]
+    pub y_acceleration: Vec<f64>,
+    /// lonVelocity, m/s.
+    #[prost(double, repeated, tag = "14")]
+    pub lon_velocity: Vec<f64>,
+    /// latVelocity, m/s.
+    #[prost(double, repeated, tag = "15")]
+    pub lat_velocity: Vec<f64>,
+    /// lonAcceleration, m/s^2.
+    #[prost(double, repeated, tag = "16")]
+    pub lon_acceleration: Vec<f64>,
+    /// latAcceleration, m/s^2.
+    #[prost(double, repeated, tag = "17")]
+    pub lat_acceleration: Vec<f64>,
+}
+
+impl TrackFrame {
+    /// The 13 float columns in file order (xCenter .. latAcceleration).
+    pub fn float_columns(&self) -> [&Vec<f64>; 13] {
+        [
+            &self.x_center,
+            &self.y_center,
+            &self.heading,
+            &self.width,
+            &self.length,
+            &self.x_velocity,
+            &self.y_velocity,
+            &self.x_acceleration,
+            &self.y_acceleration,
+            &self.lon_velocity,
+            &self.lat_velocity,
+            &self.lon_acceleration,
+            &self.lat_acceleration,
+        ]
+    }
+
+    /// Mutable float columns in file order.
+    pub fn float_columns_mut(&mut self) -> [&mut Vec<f64>; 13] {
+        [
+            &mut self.x_center,
+            &mut self.y_center,
+            &mut self.heading,
+            &mut self.width,
+            &mut self.length,
+            &mut self.x_velocity,
+            &mut self.y_velocity,
+            &mut self.x_acceleration,
+            &mut self.y_acceleration,
+            &mut self.lon_velocity,
+            &mut self.lat_velocity,
+            &mut self.lon_acceleration,
+            &mut self.lat_acceleration,
+        ]
+    }
+}
+
+/// `XX_tracksMeta.csv`, column by column.
+#[derive(Clone, PartialEq, Message)]
+pub struct TracksMeta {
+    /// recordingId.
+    #[prost(uint32, tag = "1")]
+    pub recording_id: u32,
+    /// trackId.
+    #[prost(uint32, repeated, tag = "2")]
+    pub track_id: Vec<u32>,
+    /// initialFrame.
+    #[prost(uint32, repeated, tag = "3")]
+    pub initial_frame: Vec<u32>,
+    /// finalFrame.
+    #[prost(uint32, repeated, tag = "4")]
+    pub final_frame: Vec<u32>,
+    /// numFrames.
+    #[prost(uint32, repeated, tag = "5")]
+    pub num_frames: Vec<u32>,
+    /// width, m.
+    #[prost(double, repeated, tag = "6")]
+    pub width: Vec<f64>,
+    /// length, m.
+    #[prost(double, repeated, tag = "7")]
+    pub length: Vec<f64>,
+    /// class.
+    #[prost(string, repeated, tag = "8")]
+    pub class: Vec<String>,
+}
+
+fn field(name: &str, number: i32, kind: Type, repeated: bool) -> FieldDescriptorProto {
+    FieldDescriptorProto {
+        name: Some(name.to_string()),
+        number: Some(number),
+        label: Some(if repeated {
+            Label::Repeated
+        } else {
+            Label::Optional
+        } as i32),
+        r#type: Some(kind as i32),
+        json_name: Some(name.to_string()),
+        ..Default::default()
+    }
+}
+
+fn descriptor_set(message: DescriptorProto) -> Vec<u8> {
+    let file = FileDescriptorProto {
+        name: Some(format!(
+            "roundview/{}.proto",
+            message.name.clone().unwrap_or_default()
+        )),
+        package: Some("roundview".into()),
+        message_type: vec![message],
+        syntax: Some("proto3".into()),
+        ..Default::default()
+    };
+    FileDescriptorSet { file: vec![file] }.encode_to_vec()
+}
+
+/// The `FileDescriptorSet` of [`TrackFrame`].
+pub fn track_frame_descriptor() -> Vec<u8> {
+    let floats = [
+        "x_center",
+        "y_center",
+        "heading",
+        "width",
+        "length",
+        "x_velocity",
+        "y_velocity",
+        "x_acceleration",
+        "y_acceleration",
+        "lon_velocity",
+        "lat_velocity",
+        "lon_acceleration",
+        "lat_acceleration",
+    ];
+    let mut fields = vec![
+        field("recording_id", 1, Type::Uint32, false),
+        field("frame", 2, Type::Uint32, false),
+        field("track_id", 3, Type::Uint32, true),
+        field("track_lifetime", 4, Type::Uint32, true),
+    ];
+    for (i, name) in floats.iter().enumerate() {
+        fields.push(field(name, 5 + i as i32, Type::Double, true));
+    }
+    descriptor_set(DescriptorProto {
+        name: Some("TrackFrame".into()),
+        field: fields,
+        ..Default::default()
+    })
+}
+
+/// The `FileDescriptorSet` of [`TracksMeta`].
+pub fn tracks_meta_descriptor() -> Vec<u8> {
+    descriptor_set(DescriptorProto {
+        name: Some("TracksMeta".into()),
+        field: vec![
+            field("recording_id", 1, Type::Uint32, false),
+            field("track_id", 2, Type::Uint32, true),
+            field("initial_frame", 3, Type::Uint32, true),
+            field("final_frame", 4, Type::Uint32, true),
+            field("num_frames", 5, Type::Uint32, true),
+            field("width", 6, Type::Double, true),
+            field("length", 7, Type::Double, true),
+            field("class", 8, Type::String, true),
+        ],
+        ..Default::default()
+    })
+}

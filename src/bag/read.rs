@@ -1,0 +1,497 @@
+//! MCAP -> RounD: opening a roundview MCAP file, streaming its frames in time order chunk by
+//! chunk (memory bounded by one chunk), random access to a frame range through the chunk
+//! index, and the whole recording back for export.
+
+use std::collections::{BTreeMap, VecDeque};
+use std::fs::File;
+use std::path::{Path, PathBuf};
+
+use mcap::Summary;
+use prost::Message;
+
+use super::proto::{TrackFrame, TracksMeta};
+use super::{BagError, frame_nanos};
+use crate::round::{
+    AgentClass, Recording, RecordingMeta, TrackMeta, Tracks, recording_meta_from_fields,
+};
+
+/// An open roundview MCAP file.
+pub struct Bag {
+    path: PathBuf,
+    data: memmap2::Mmap,
+    summary: Summary,
+    tracks_channel: u16,
+    tracks_meta_channel: u16,
+    meta: RecordingMeta,
+}
+
+/// One channel of a file, for `info`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct ChannelInfo {
+    /// Topic.
+    pub topic: String,
+    /// Schema name.
+    pub schema: String,
+    /// Message encoding.
+    pub encoding: String,
+    /// Number of messages.
+    pub messages: u64,
+}
+
+/// What `info` shows about a file.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct BagInfo {
+    /// Size in bytes.
+    pub bytes: u64,
+    /// The recordingMeta row.
+    pub recording_meta: BTreeMap<String, String>,
+    /// Channels in topic order.
+    pub channels: Vec<ChannelInfo>,
+    /// First and last message time in ns from the recording's start.
+    pub time_range_ns: (u64, u64),
+    /// Attachments (name, media type, bytes).
+    pub attachments: Vec<(String, String, u64)>,
+    /// Names of the metadata records.
+    pub metadata: Vec<String>,
+    /// Number of chunks and their compression.
+    pub chunks: (usize, String),
+    /// Number of tracks.
+    pub tracks: usize,
+}
+
+impl Bag {
+    /// Opens and checks a file written by `roundview convert`.
+    pub fn open(path: &Path) -> Result<Bag, BagError> {
+        let io_error = |source| BagError::Io {
+            path: path.to_path_buf(),
+            source,
+        };
+        let file = File::open(path).map_err(io_error)?;
+        // SAFETY: the map is read-only and roundview never writes a file while reading it;
+        // a file truncated by another process can at worst fail a read, which the MCAP
+        // library reports as an error.
+        let data = unsafe { memmap2::Mmap::map(&file) }.map_err(io_error)?;
+        let fail = |source| BagError::Mcap {
+            path: path.to_path_buf(),
+            source,
+        };
+        mcap::read::footer(&data).map_err(fail)?;
+        let summary = Summary::read(&data).map_err(fail)?.ok_or_else(|| {
+            BagError::content(
+                path,
+                "the MCAP file has no summary section (was it written completely?)",
+            )
+        })?;
+        let channel = |topic: &str| -> Result<u16, BagError> {
+            summary
+                .channels
+                .values()
+                .find(|c| c.topic == topic)
+                .map(|c| c.id)
+                .ok_or_else(|| {
+                    BagError::content(
+                        path,
+                        format!(
+                            "no channel {topic}: not a recording written by `roundview convert`"
+                        ),
+                    )
+                })
+        };
+        let tracks_channel = channel(super::TRACKS_TOPIC)?;
+        let tracks_meta_channel = channel(super::TRACKS_META_TOPIC)?;
+        let index = summary
+            .metadata_indexes
+            .iter()
+            .find(|m| m.name == super::RECORDING_META_RECORD)
+            .ok_or_else(|| {
+                BagError::content(
+                    path,
+                    format!("no metadata record {}", super::RECORDING_META_RECORD),
+                )
+            })?;
+        let record = mcap::read::metadata(&data, index).map_err(fail)?;
+        let meta = recording_meta_from_fields(&record.metadata).map_err(|e| {
+            BagError::content(
+                path,
+                format!("metadata {}: {e}", super::RECORDING_META_RECORD),
+            )
+        })?;
+        Ok(Bag {
+            path: path.to_path_buf(),
+            data,
+            summary,
+            tracks_channel,
+            tracks_meta_channel,
+            meta,
+        })
+    }
+
+    /// The file's path.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// The recordingMeta row.
+    pub fn recording_meta(&self) -> &RecordingMeta {
+        &self.meta
+    }
+
+    fn fail(&self) -> impl Fn(mcap::McapError) -> BagError + '_ {
+        move |source| BagError::Mcap {
+            path: self.path.clone(),
+            source,
+        }
+    }
+
+    /// The messages of one channel within a time range, decoded chunk by chunk.
+    fn messages_in(
+        &self,
+        channel: u16,
+        from_ns: u64,
+        to_ns: u64,
+    ) -> Result<Vec<(u64, Vec<u8>)>, BagError> {
+        let mut out = Vec::new();
+        for index in self.chunks_in(from_ns, to_ns) {
+            for message in self
+                .summary
+                .stream_chunk(&self.data, index)
+                .map_err(self.fail())?
+            {
+                let message = message.map_err(self.fail())?;
+                if message.channel.id == channel && (from_ns..=to_ns).contains(&message.log_time) {
+                    out.push((message.log_time, message.data.into_owned()));
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    fn chunks_in(&self, from_ns: u64, to_ns: u64) -> Vec<&mcap::records::ChunkIndex> {
+        let mut chunks: Vec<_> = self
+            .summary
+            .chunk_indexes
+            .iter()
+            .filter(|c| c.message_end_time >= from_ns && c.message_start_time <= to_ns)
+            .collect();
+        chunks.sort_by_key(|c| (c.message_start_time, c.chunk_start_offset));
+        chunks
+    }
+
+    /// The tracksMeta rows.
+    pub fn tracks_meta(&self) -> Result<Vec<TrackMeta>, BagError> {
+        let messages = self.messages_in(self.tracks_meta_channel, 0, u64::MAX)?;
+        let Some((_, data)) = messages.first() else {
+            return Err(BagError::content(
+                &self.path,
+                format!("no message on {}", super::TRACKS_META_TOPIC),
+            ));
+        };
+        let m = TracksMeta::decode(data.as_slice()).map_err(|e| {
+            BagError::content(&self.path, format!("{}: {e}", super::TRACKS_META_TOPIC))
+        })?;
+        let n = m.track_id.len();
+        let lengths = [
+            m.initial_frame.len(),
+            m.final_frame.len(),
+            m.num_frames.len(),
+            m.width.len(),
+            m.length.len(),
+            m.class.len(),
+        ];
+        if lengths.iter().any(|&l| l != n) {
+            return Err(BagError::content(
+                &self.path,
+                format!("{}: columns of different lengths", super::TRACKS_META_TOPIC),
+            ));
+        }
+        (0..n)
+            .map(|i| {
+                let class = AgentClass::parse(&m.class[i]).ok_or_else(|| {
+                    BagError::content(
+                        &self.path,
+                        format!(
+                            "{}: track {}: unknown class `{}`",
+                            super::TRACKS_META_TOPIC,
+                            m.track_id[i],
+                            m.class[i]
+                        ),
+                    )
+                })?;
+                Ok(TrackMeta {
+                    track_id: m.track_id[i],
+                    initial_frame: m.initial_frame[i],
+                    final_frame: m.final_frame[i],
+                    num_frames: m.num_frames[i],
+                    width_m: m.width[i],
+                    length_m: m.length[i],
+                    class,
+                })
+            })
+            .collect()
+    }
+
+    fn attachment_with(&self, media_type: &str) -> Result<Option<Vec<u8>>, BagError> {
+        let Some(index) = self
+            .summary
+            .attachment_indexes
+            .iter()
+            .find(|a| a.media_type == media_type)
+        else {
+            return Ok(None);
+        };
+        let attachment = mcap::read::attachment(&self.data, index).map_err(self.fail())?;
+        Ok(Some(attachment.data.into_owned()))
+    }
+
+    /// The background image (PNG bytes).
+    pub fn background_png(&self) -> Result<Vec<u8>, BagError> {
+        self.attachment_with(super::PNG_MEDIA_TYPE)?.ok_or_else(|| {
+            BagError::content(&self.path, "no background image attachment (image/png)")
+        })
+    }
+
+    /// The site file the recording was converted with, if it is attached.
+    pub fn site_toml(&self) -> Result<Option<String>, BagError> {
+        Ok(self
+            .attachment_with(super::SITE_MEDIA_TYPE)?
+            .map(|bytes| String::from_utf8_lossy(&bytes).into_owned()))
+    }
+
+    /// Frames in time order, optionally only `first..=last`, read one chunk at a time.
+    pub fn frames(&self, range: Option<(u32, u32)>) -> FrameStream<'_> {
+        let rate = self.meta.frame_rate_hz;
+        let (from_ns, to_ns) = match range {
+            Some((first, last)) => (frame_nanos(first, rate), frame_nanos(last, rate)),
+            None => (0, u64::MAX),
+        };
+        FrameStream {
+            bag: self,
+            chunks: self.chunks_in(from_ns, to_ns).into(),
+            from_ns,
+            to_ns,
+            pending: VecDeque::new(),
+        }
+    }
+
+    /// The whole recording, for export; every message is read with CRC checks.
+    pub fn to_recording(&self) -> Result<Recording, BagError> {
+        let tracks_meta = self.tracks_meta()?;
+        let mut frames = Vec::new();
+        let stream = mcap::MessageStream::new(&self.data).map_err(self.fail())?;
+        for message in stream {
+            let message = message.map_err(self.fail())?;
+            if message.channel.topic == super::TRACKS_TOPIC {
+                frames.push(decode_frame(&self.path, &message.data)?);
+            }
+        }
+        frames.sort_by_key(|f| f.frame);
+        let tracks = regroup_by_track(&self.path, &frames, &tracks_meta)?;
+        let background = self.background_png()?;
+        let recording = Recording::from_parts(self.meta.clone(), tracks_meta, tracks, background);
+        check_consistent(&self.path, &recording)?;
+        Ok(recording)
+    }
+
+    /// A summary of the file.
+    pub fn info(&self) -> Result<BagInfo, BagError> {
+        let stats = self.summary.stats.clone().unwrap_or_default();
+        let mut channels: Vec<ChannelInfo> = self
+            .summary
+            .channels
+            .values()
+            .map(|c| ChannelInfo {
+                topic: c.topic.clone(),
+                schema: c
+                    .schema
+                    .as_ref()
+                    .map(|s| s.name.clone())
+                    .unwrap_or_default(),
+                encoding: c.message_encoding.clone(),
+                messages: stats
+                    .channel_message_counts
+                    .get(&c.id)
+                    .copied()
+                    .unwrap_or(0),
+            })
+            .collect();
+        channels.sort_by(|a, b| a.topic.cmp(&b.topic));
+        let mut metadata = BTreeMap::new();
+        for index in &self.summary.metadata_indexes {
+            if index.name == super::RECORDING_META_RECORD {
+                metadata = mcap::read::metadata(&self.data, index)
+                    .map_err(self.fail())?
+                    .metadata;
+            }
+        }
+        let compression = self
+            .summary
+            .chunk_indexes
+            .first()
+            .map(|c| c.compression.clone())
+            .unwrap_or_default();
+        Ok(BagInfo {
+            bytes: self.data.len() as u64,
+            recording_meta: metadata,
+            channels,
+            time_range_ns: (stats.message_start_time, stats.message_end_time),
+            attachments: self
+                .summary
+                .attachment_indexes
+                .iter()
+                .map(|a| (a.name.clone(), a.media_type.clone(), a.data_size))
+                .collect(),
+            metadata: self
+                .summary
+                .metadata_indexes
+                .iter()
+                .map(|m| m.name.clone())
+                .collect(),
+            chunks: (self.summary.chunk_indexes.len(), compression),
+            tracks: self.tracks_meta()?.len(),
+        })
+    }
+}
+
+fn decode_frame(path: &Path, data: &[u8]) -> Result<TrackFrame, BagError> {
+    let frame = TrackFrame::decode(data)
+        .map_err(|e| BagError::content(path, format!("{}: {e}", super::TRACKS_TOPIC)))?;
+    let n = frame.track_id.len();
+    if frame.track_lifetime.len() != n || frame.float_columns().iter().any(|c| c.len() != n) {
+        return Err(BagError::content(
+            path,
+            format!(
+                "{}: frame {}: columns of different lengths",
+                super::TRACKS_TOPIC,
+                frame.frame
+            ),
+        ));
+    }
+    Ok(frame)
+}
+
+/// Rebuilds the tracks table grouped by track in id order from per-frame messages.
+fn regroup_by_track(
+    path: &Path,
+    frames: &[TrackFrame],
+    tracks_meta: &[TrackMeta],
+) -> Result<Tracks, BagError> {
+    let mut starts = Vec::with_capacity(tracks_meta.len() + 1);
+    let mut total = 0usize;
+    for t in tracks_meta {
+        starts.push(total);
+        total += t.num_frames as usize;
+    }
+    let rows: usize = frames.iter().map(|f| f.track_id.len()).sum();
+    if rows != total {
+        return Err(BagError::content(
+            path,
+            format!(
+                "{} holds {rows} rows but tracksMeta promises {total}",
+                super::TRACKS_TOPIC
+            ),
+        ));
+    }
+    let mut tracks = Tracks {
+        track_id: vec![0; total],
+        frame: vec![0; total],
+        track_lifetime: vec![0; total],
+        ..Tracks::default()
+    };
+    for column in tracks.float_columns_mut() {
+        column.resize(total, 0.0);
+    }
+    let mut filled = vec![0usize; tracks_meta.len()];
+    for frame in frames {
+        for i in 0..frame.track_id.len() {
+            let id = frame.track_id[i] as usize;
+            let Some(&start) = starts.get(id) else {
+                return Err(BagError::content(
+                    path,
+                    format!("frame {}: unknown track {id}", frame.frame),
+                ));
+            };
+            if filled[id] >= tracks_meta[id].num_frames as usize {
+                return Err(BagError::content(
+                    path,
+                    format!("track {id} has more rows than numFrames"),
+                ));
+            }
+            let row = start + filled[id];
+            filled[id] += 1;
+            tracks.track_id[row] = id as u32;
+            tracks.frame[row] = frame.frame;
+            tracks.track_lifetime[row] = frame.track_lifetime[i];
+            for (column, source) in tracks
+                .float_columns_mut()
+                .into_iter()
+                .zip(frame.float_columns())
+            {
+                column[row] = source[i];
+            }
+        }
+    }
+    Ok(tracks)
+}
+
+/// The same promises the CSV reader checks: one row per frame from initialFrame on.
+fn check_consistent(path: &Path, recording: &Recording) -> Result<(), BagError> {
+    for (track, rows) in recording.tracks_meta.iter().zip(&recording.track_rows) {
+        for (offset, row) in rows.clone().enumerate() {
+            let expected = track.initial_frame + offset as u32;
+            if recording.tracks.frame[row] != expected {
+                return Err(BagError::content(
+                    path,
+                    format!(
+                        "track {}: expected frame {expected}, found {}",
+                        track.track_id, recording.tracks.frame[row]
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Frames of a [`Bag`] in time order; holds at most one chunk's frames at a time.
+pub struct FrameStream<'a> {
+    bag: &'a Bag,
+    chunks: VecDeque<&'a mcap::records::ChunkIndex>,
+    from_ns: u64,
+    to_ns: u64,
+    pending: VecDeque<TrackFrame>,
+}
+
+impl Iterator for FrameStream<'_> {
+    type Item = Result<TrackFrame, BagError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        loop {
+            if let Some(frame) = self.pending.pop_front() {
+                return Some(Ok(frame));
+            }
+            let chunk = self.chunks.pop_front()?;
+            let messages = match self.bag.summary.stream_chunk(&self.bag.data, chunk) {
+                Ok(messages) => messages,
+                Err(e) => return Some(Err(self.bag.fail()(e))),
+            };
+            let mut frames = Vec::new();
+            for message in messages {
+                let message = match message {
+                    Ok(m) => m,
+                    Err(e) => return Some(Err(self.bag.fail()(e))),
+                };
+                if message.channel.id != self.bag.tracks_channel
+                    || !(self.from_ns..=self.to_ns).contains(&message.log_time)
+                {
+                    continue;
+                }
+                match decode_frame(&self.bag.path, &message.data) {
+                    Ok(frame) => frames.push(frame),
+                    Err(e) => return Some(Err(e)),
+                }
+            }
+            frames.sort_by_key(|f| f.frame);
+            self.pending = frames.into();
+        }
+    }
+}

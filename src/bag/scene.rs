@@ -1,0 +1,378 @@
+//! Foxglove's well-known messages for what Foxglove should draw: every road user as an
+//! oriented box sized and coloured by class, the site's zones and lanes as lines, the vehicles'
+//! poses, and the frame tree (`site` placed in UTM).
+
+use foxglove::schemas::{
+    Color, FrameTransform, FrameTransforms, KeyValuePair, LinePrimitive, Point3, Pose,
+    PosesInFrame, Quaternion, SceneEntity, SceneUpdate, TextPrimitive, Timestamp, Vector3,
+    line_primitive,
+};
+
+use crate::round::Recording;
+use crate::site::Site;
+use crate::style::{Rgb, class_color, class_height_m, location_color};
+
+/// The frame of RounD's local metric coordinates.
+pub const SITE_FRAME: &str = "site";
+/// The parent frame: UTM (zone 32 for RounD's locations).
+pub const UTM_FRAME: &str = "utm";
+
+fn color(rgb: Rgb, alpha: f64) -> Color {
+    Color {
+        r: f64::from(rgb[0]) / 255.0,
+        g: f64::from(rgb[1]) / 255.0,
+        b: f64::from(rgb[2]) / 255.0,
+        a: alpha,
+    }
+}
+
+/// A timestamp from nanoseconds since the recording's start.
+pub fn timestamp(nanos: u64) -> Timestamp {
+    Timestamp::new(
+        (nanos / 1_000_000_000) as u32,
+        (nanos % 1_000_000_000) as u32,
+    )
+}
+
+fn yaw(heading_deg: f64) -> Quaternion {
+    let half = heading_deg.to_radians() / 2.0;
+    Quaternion {
+        x: 0.0,
+        y: 0.0,
+        z: half.sin(),
+        w: half.cos(),
+    }
+}
+
+/// The road users at one frame: one entity per track with its oriented box (the reference
+/// that [`encode_road_users`] is tested against).
+#[cfg(test)]
+pub(crate) fn road_users(
+    recording: &Recording,
+    rows: &[usize],
+    nanos: u64,
+    lifetime_nanos: u64,
+) -> SceneUpdate {
+    use foxglove::schemas::{CubePrimitive, Duration};
+    let t = &recording.tracks;
+    let stamp = timestamp(nanos);
+    let lifetime = Duration::new(0, lifetime_nanos as u32);
+    let entities = rows
+        .iter()
+        .map(|&row| {
+            let class = recording.tracks_meta[t.track_id[row] as usize].class;
+            let height = class_height_m(class);
+            SceneEntity {
+                timestamp: Some(stamp),
+                frame_id: SITE_FRAME.into(),
+                id: t.track_id[row].to_string(),
+                lifetime: Some(lifetime),
+                frame_locked: false,
+                cubes: vec![CubePrimitive {
+                    pose: Some(Pose {
+                        position: Some(Vector3 {
+                            x: t.x_m[row],
+                            y: t.y_m[row],
+                            z: height / 2.0,
+                        }),
+                        orientation: Some(yaw(t.heading_deg[row])),
+                    }),
+                    size: Some(Vector3 {
+                        x: t.length_m[row],
+                        y: t.width_m[row],
+                        z: height,
+                    }),
+                    color: Some(color(class_color(class), ROAD_USER_ALPHA)),
+                }],
+                ..Default::default()
+            }
+        })
+        .collect();
+    SceneUpdate {
+        deletions: vec![],
+        entities,
+    }
+}
+
+const ROAD_USER_ALPHA: f64 = 0.9;
+
+/// Protobuf wire format, just what [`encode_road_users`] needs.
+mod wire {
+    pub fn varint(out: &mut Vec<u8>, mut v: u64) {
+        while v >= 0x80 {
+            out.push((v as u8) | 0x80);
+            v >>= 7;
+        }
+        out.push(v as u8);
+    }
+
+    pub fn key(out: &mut Vec<u8>, field: u32, wire_type: u32) {
+        varint(out, u64::from(field << 3 | wire_type));
+    }
+
+    /// A double, left out when zero as proto3 does.
+    pub fn double(out: &mut Vec<u8>, field: u32, v: f64) {
+        if v != 0.0 {
+            key(out, field, 1);
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+
+    pub fn uint(out: &mut Vec<u8>, field: u32, v: u64) {
+        if v != 0 {
+            key(out, field, 0);
+            varint(out, v);
+        }
+    }
+
+    pub fn bytes(out: &mut Vec<u8>, field: u32, data: &[u8]) {
+        key(out, field, 2);
+        varint(out, data.len() as u64);
+        out.extend_from_slice(data);
+    }
+}
+
+/// [`road_users`] encoded straight to protobuf bytes, without building the message: the
+/// same message (a test decodes it with Foxglove's own types), several times faster.
+pub fn encode_road_users(
+    recording: &Recording,
+    rows: &[usize],
+    nanos: u64,
+    lifetime_nanos: u64,
+    out: &mut Vec<u8>,
+) {
+    use wire::{bytes, double, uint};
+    let t = &recording.tracks;
+    let mut time = Vec::with_capacity(16);
+    uint(&mut time, 1, nanos / 1_000_000_000);
+    uint(&mut time, 2, nanos % 1_000_000_000);
+    let mut lifetime = Vec::with_capacity(16);
+    uint(&mut lifetime, 1, lifetime_nanos / 1_000_000_000);
+    uint(&mut lifetime, 2, lifetime_nanos % 1_000_000_000);
+    let (mut entity, mut cube, mut part, mut inner) = (
+        Vec::with_capacity(256),
+        Vec::with_capacity(192),
+        Vec::with_capacity(96),
+        Vec::with_capacity(64),
+    );
+    let mut id = itoa_buffer();
+    for &row in rows {
+        let class = recording.tracks_meta[t.track_id[row] as usize].class;
+        let height = class_height_m(class);
+        let q = yaw(t.heading_deg[row]);
+        cube.clear();
+        // pose { position, orientation }
+        part.clear();
+        inner.clear();
+        double(&mut inner, 1, t.x_m[row]);
+        double(&mut inner, 2, t.y_m[row]);
+        double(&mut inner, 3, height / 2.0);
+        bytes(&mut part, 1, &inner);
+        inner.clear();
+        double(&mut inner, 1, q.x);
+        double(&mut inner, 2, q.y);
+        double(&mut inner, 3, q.z);
+        double(&mut inner, 4, q.w);
+        bytes(&mut part, 2, &inner);
+        bytes(&mut cube, 1, &part);
+        // size
+        part.clear();
+        double(&mut part, 1, t.length_m[row]);
+        double(&mut part, 2, t.width_m[row]);
+        double(&mut part, 3, height);
+        bytes(&mut cube, 2, &part);
+        // color
+        let c = color(class_color(class), ROAD_USER_ALPHA);
+        part.clear();
+        double(&mut part, 1, c.r);
+        double(&mut part, 2, c.g);
+        double(&mut part, 3, c.b);
+        double(&mut part, 4, c.a);
+        bytes(&mut cube, 3, &part);
+        entity.clear();
+        bytes(&mut entity, 1, &time);
+        bytes(&mut entity, 2, SITE_FRAME.as_bytes());
+        bytes(&mut entity, 3, format_id(&mut id, t.track_id[row]));
+        bytes(&mut entity, 4, &lifetime);
+        bytes(&mut entity, 8, &cube);
+        bytes(out, 2, &entity);
+    }
+}
+
+fn itoa_buffer() -> [u8; 10] {
+    [0; 10]
+}
+
+fn format_id(buffer: &mut [u8; 10], mut id: u32) -> &[u8] {
+    let mut i = buffer.len();
+    loop {
+        i -= 1;
+        buffer[i] = b'0' + (id % 10) as u8;
+        id /= 10;
+        if id == 0 {
+            break;
+        }
+    }
+    &buffer[i..]
+}
+
+/// The poses of the vehicles (VRUs left out) at one frame.
+pub fn vehicle_poses(recording: &Recording, rows: &[usize], nanos: u64) -> PosesInFrame {
+    let t = &recording.tracks;
+    let poses = rows
+        .iter()
+        .filter(|&&row| {
+            !recording.tracks_meta[t.track_id[row] as usize]
+                .class
+                .is_vru()
+        })
+        .map(|&row| Pose {
+            position: Some(Vector3 {
+                x: t.x_m[row],
+                y: t.y_m[row],
+                z: 0.0,
+            }),
+            orientation: Some(yaw(t.heading_deg[row])),
+        })
+        .collect();
+    PosesInFrame {
+        timestamp: Some(timestamp(nanos)),
+        frame_id: SITE_FRAME.into(),
+        poses,
+    }
+}
+
+/// The site once: zone outlines coloured by location class with their ids, lane centrelines.
+pub fn site_scene(site: &Site) -> SceneUpdate {
+    let stamp = timestamp(0);
+    let mut entities = Vec::new();
+    for (i, zone) in site.zones.iter().enumerate() {
+        let rgb = location_color(site.location_class(zone.id));
+        let exterior = zone.polygon.exterior();
+        let points: Vec<Point3> = exterior
+            .points()
+            .map(|p| Point3 {
+                x: p.x(),
+                y: p.y(),
+                z: 0.02,
+            })
+            .collect();
+        let n = points.len().max(1) as f64;
+        let (cx, cy) = points
+            .iter()
+            .fold((0.0, 0.0), |(x, y), p| (x + p.x / n, y + p.y / n));
+        entities.push(SceneEntity {
+            timestamp: Some(stamp),
+            frame_id: SITE_FRAME.into(),
+            id: format!("zone/{}/{i}", zone.id),
+            frame_locked: true,
+            metadata: vec![KeyValuePair {
+                key: "zone".into(),
+                value: zone.id.to_string(),
+            }],
+            lines: vec![LinePrimitive {
+                r#type: line_primitive::Type::LineLoop as i32,
+                pose: None,
+                thickness: 0.15,
+                scale_invariant: false,
+                points,
+                color: Some(color(rgb, 0.9)),
+                colors: vec![],
+                indices: vec![],
+            }],
+            texts: vec![TextPrimitive {
+                pose: Some(Pose {
+                    position: Some(Vector3 {
+                        x: cx,
+                        y: cy,
+                        z: 0.1,
+                    }),
+                    orientation: Some(yaw(0.0)),
+                }),
+                billboard: true,
+                font_size: 14.0,
+                scale_invariant: true,
+                color: Some(color(rgb, 1.0)),
+                text: zone.id.to_string(),
+            }],
+            ..Default::default()
+        });
+    }
+    for lane in &site.lanes {
+        entities.push(SceneEntity {
+            timestamp: Some(stamp),
+            frame_id: SITE_FRAME.into(),
+            id: format!("lane/{:?}/{}", lane.kind, lane.zone),
+            frame_locked: true,
+            lines: vec![LinePrimitive {
+                r#type: line_primitive::Type::LineStrip as i32,
+                pose: None,
+                thickness: 0.08,
+                scale_invariant: false,
+                points: lane
+                    .centerline_m
+                    .iter()
+                    .map(|p| Point3 {
+                        x: p[0],
+                        y: p[1],
+                        z: 0.01,
+                    })
+                    .collect(),
+                color: Some(color([255, 255, 255], 0.5)),
+                colors: vec![],
+                indices: vec![],
+            }],
+            ..Default::default()
+        });
+    }
+    SceneUpdate {
+        deletions: vec![],
+        entities,
+    }
+}
+
+/// The frame tree: the site's local frame placed in UTM at the recording's origin.
+pub fn frame_transforms(recording: &Recording) -> FrameTransforms {
+    FrameTransforms {
+        transforms: vec![FrameTransform {
+            timestamp: Some(timestamp(0)),
+            parent_frame_id: UTM_FRAME.into(),
+            child_frame_id: SITE_FRAME.into(),
+            translation: Some(Vector3 {
+                x: recording.meta.x_utm_origin_m,
+                y: recording.meta.y_utm_origin_m,
+                z: 0.0,
+            }),
+            rotation: Some(yaw(0.0)),
+        }],
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use prost::Message;
+
+    use super::*;
+    use crate::site::Site;
+    use crate::synth::{SynthConfig, simulate};
+
+    #[test]
+    fn hand_encoded_road_users_decode_as_the_foxglove_message() {
+        let site = Site::neuweiler();
+        let config = SynthConfig {
+            duration_s: 8.0,
+            warm_up_s: 40.0,
+            ..SynthConfig::default()
+        };
+        let recording = simulate(&site, &config).unwrap();
+        let rows: Vec<usize> = (0..recording.tracks.len())
+            .filter(|&r| recording.tracks.frame[r] == 100)
+            .collect();
+        assert!(rows.len() > 3);
+        let nanos = 4_000_000_123;
+        let mut bytes = Vec::new();
+        encode_road_users(&recording, &rows, nanos, 80_000_000, &mut bytes);
+        let decoded = SceneUpdate::decode(bytes.as_slice()).unwrap();
+        assert_eq!(decoded, road_users(&recording, &rows, nanos, 80_000_000));
+    }
+}

@@ -1,0 +1,367 @@
+//! RounD recording -> MCAP.
+
+use std::borrow::Cow;
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::Path;
+
+use foxglove::Encode;
+use mcap::records::{MessageHeader, Metadata};
+use mcap::{Attachment, Compression, WriteOptions, Writer};
+use prost::Message;
+
+use super::proto::{self, TrackFrame, TracksMeta};
+use super::{BagError, scene};
+use crate::round::{Recording, recording_meta_fields, temporary_path};
+use crate::site::Site;
+
+/// What a conversion wrote.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ConvertStats {
+    /// Messages written.
+    pub messages: u64,
+    /// Frames with at least one row.
+    pub frames: u64,
+    /// Size of the file in bytes.
+    pub bytes: u64,
+}
+
+struct Channels {
+    tracks: u16,
+    tracks_meta: u16,
+    road_users: u16,
+    site: u16,
+    poses: u16,
+    tf: u16,
+}
+
+fn mcap_error(path: &Path) -> impl Fn(mcap::McapError) -> BagError + '_ {
+    move |source| BagError::Mcap {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+fn add_foxglove_channel<T: Encode, W: std::io::Write + std::io::Seek>(
+    writer: &mut Writer<W>,
+    topic: &str,
+    latched: bool,
+) -> Result<u16, mcap::McapError> {
+    let (name, encoding, data) = match T::get_schema() {
+        Some(s) => (s.name, s.encoding, s.data.into_owned()),
+        None => (String::new(), String::new(), Vec::new()),
+    };
+    let schema_id = writer.add_schema(&name, &encoding, &data)?;
+    let metadata = channel_metadata(latched);
+    writer.add_channel(schema_id, topic, &T::get_message_encoding(), &metadata)
+}
+
+fn channel_metadata(latched: bool) -> BTreeMap<String, String> {
+    let mut metadata = BTreeMap::new();
+    if latched {
+        metadata.insert("latched".to_string(), "true".to_string());
+    }
+    metadata
+}
+
+fn add_channels<W: std::io::Write + std::io::Seek>(
+    writer: &mut Writer<W>,
+) -> Result<Channels, mcap::McapError> {
+    let tracks_schema = writer.add_schema(
+        proto::TRACK_FRAME_SCHEMA,
+        "protobuf",
+        &proto::track_frame_descriptor(),
+    )?;
+    let meta_schema = writer.add_schema(
+        proto::TRACKS_META_SCHEMA,
+        "protobuf",
+        &proto::tracks_meta_descriptor(),
+    )?;
+    Ok(Channels {
+        tracks: writer.add_channel(
+            tracks_schema,
+            super::TRACKS_TOPIC,
+            "protobuf",
+            &channel_metadata(false),
+        )?,
+        tracks_meta: writer.add_channel(
+            meta_schema,
+            super::TRACKS_META_TOPIC,
+            "protobuf",
+            &channel_metadata(true),
+        )?,
+        road_users: add_foxglove_channel::<foxglove::schemas::SceneUpdate, _>(
+            writer,
+            super::ROAD_USERS_TOPIC,
+            false,
+        )?,
+        site: add_foxglove_channel::<foxglove::schemas::SceneUpdate, _>(
+            writer,
+            super::SITE_TOPIC,
+            true,
+        )?,
+        poses: add_foxglove_channel::<foxglove::schemas::PosesInFrame, _>(
+            writer,
+            super::POSES_TOPIC,
+            false,
+        )?,
+        tf: add_foxglove_channel::<foxglove::schemas::FrameTransforms, _>(
+            writer,
+            super::TF_TOPIC,
+            true,
+        )?,
+    })
+}
+
+/// The rows of each frame, in track order: a counting sort of the rows by frame.
+pub(crate) fn rows_by_frame(recording: &Recording) -> (Vec<u32>, Vec<Vec<usize>>) {
+    let tracks = &recording.tracks;
+    let Some(&last) = tracks.frame.iter().max() else {
+        return (Vec::new(), Vec::new());
+    };
+    let mut counts = vec![0usize; last as usize + 1];
+    for &frame in &tracks.frame {
+        counts[frame as usize] += 1;
+    }
+    let mut buckets: Vec<Vec<usize>> = counts.iter().map(|&n| Vec::with_capacity(n)).collect();
+    for (row, &frame) in tracks.frame.iter().enumerate() {
+        buckets[frame as usize].push(row);
+    }
+    let frames: Vec<u32> = (0..=last)
+        .filter(|&f| !buckets[f as usize].is_empty())
+        .collect();
+    let rows = frames
+        .iter()
+        .map(|&f| std::mem::take(&mut buckets[f as usize]))
+        .collect();
+    (frames, rows)
+}
+
+fn track_frame(recording: &Recording, frame: u32, rows: &[usize]) -> TrackFrame {
+    let t = &recording.tracks;
+    let mut message = TrackFrame {
+        recording_id: recording.meta.recording_id,
+        frame,
+        track_id: rows.iter().map(|&r| t.track_id[r]).collect(),
+        track_lifetime: rows.iter().map(|&r| t.track_lifetime[r]).collect(),
+        ..Default::default()
+    };
+    for (column, source) in message
+        .float_columns_mut()
+        .into_iter()
+        .zip(t.float_columns())
+    {
+        column.extend(rows.iter().map(|&r| source[r]));
+    }
+    message
+}
+
+fn tracks_meta(recording: &Recording) -> TracksMeta {
+    let m = &recording.tracks_meta;
+    TracksMeta {
+        recording_id: recording.meta.recording_id,
+        track_id: m.iter().map(|t| t.track_id).collect(),
+        initial_frame: m.iter().map(|t| t.initial_frame).collect(),
+        final_frame: m.iter().map(|t| t.final_frame).collect(),
+        num_frames: m.iter().map(|t| t.num_frames).collect(),
+        width: m.iter().map(|t| t.width_m).collect(),
+        length: m.iter().map(|t| t.length_m).collect(),
+        class: m.iter().map(|t| t.class.as_str().to_string()).collect(),
+    }
+}
+
+/// The encoded messages of one frame, ready to write.
+struct EncodedFrame {
+    nanos: u64,
+    messages: [(u16, Vec<u8>); 3],
+}
+
+fn encode_frame(
+    recording: &Recording,
+    frame: u32,
+    rows: &[usize],
+    rate: f64,
+    lifetime_nanos: u64,
+    (tracks, road_users, poses): (u16, u16, u16),
+) -> Result<EncodedFrame, String> {
+    let nanos = super::frame_nanos(frame, rate);
+    let track_bytes = track_frame(recording, frame, rows).encode_to_vec();
+    let mut scene_bytes = Vec::with_capacity(rows.len() * 160);
+    scene::encode_road_users(recording, rows, nanos, lifetime_nanos, &mut scene_bytes);
+    let mut pose_bytes = Vec::new();
+    encode(
+        &scene::vehicle_poses(recording, rows, nanos),
+        &mut pose_bytes,
+    )?;
+    Ok(EncodedFrame {
+        nanos,
+        messages: [
+            (tracks, track_bytes),
+            (road_users, scene_bytes),
+            (poses, pose_bytes),
+        ],
+    })
+}
+
+fn encode<T: Encode>(message: &T, buffer: &mut Vec<u8>) -> Result<(), String> {
+    buffer.clear();
+    message.encode(buffer).map_err(|e| e.to_string())
+}
+
+/// Writes `recording` (at `site`) as an MCAP file at `path`, through a temporary file that
+/// replaces `path` only when complete. `progress(done, total)` is called per frame.
+pub fn write_mcap(
+    recording: &Recording,
+    site: &Site,
+    path: &Path,
+    progress: &mut dyn FnMut(u64, u64),
+) -> Result<ConvertStats, BagError> {
+    let tmp = temporary_path(path);
+    let result = write_to(recording, site, &tmp, progress).and_then(|stats| {
+        std::fs::rename(&tmp, path).map_err(|source| BagError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Ok(stats)
+    });
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
+}
+
+fn write_to(
+    recording: &Recording,
+    site: &Site,
+    path: &Path,
+    progress: &mut dyn FnMut(u64, u64),
+) -> Result<ConvertStats, BagError> {
+    let io_error = |source| BagError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let file = File::create(path).map_err(io_error)?;
+    let options = WriteOptions::new()
+        .compression(Some(Compression::Zstd))
+        .compression_level(1)
+        .compression_threads(0)
+        .chunk_size(Some(4 * 1024 * 1024))
+        .profile("")
+        .library(format!("roundview {}", env!("CARGO_PKG_VERSION")));
+    let fail = mcap_error(path);
+    let mut writer = options
+        .create(BufWriter::with_capacity(1 << 20, file))
+        .map_err(&fail)?;
+    let channels = add_channels(&mut writer).map_err(&fail)?;
+
+    let meta: BTreeMap<String, String> = recording_meta_fields(&recording.meta)
+        .into_iter()
+        .map(|(k, v)| (k.to_string(), v))
+        .collect();
+    writer
+        .write_metadata(&Metadata {
+            name: super::RECORDING_META_RECORD.into(),
+            metadata: meta,
+        })
+        .map_err(&fail)?;
+    let source = BTreeMap::from([
+        (
+            "writer".to_string(),
+            format!("roundview {}", env!("CARGO_PKG_VERSION")),
+        ),
+        ("site".to_string(), site.name.clone()),
+    ]);
+    writer
+        .write_metadata(&Metadata {
+            name: super::SOURCE_RECORD.into(),
+            metadata: source,
+        })
+        .map_err(&fail)?;
+    let id = recording.meta.recording_id;
+    writer
+        .attach(&Attachment {
+            log_time: 0,
+            create_time: 0,
+            name: format!("{id:02}_background.png"),
+            media_type: super::PNG_MEDIA_TYPE.into(),
+            data: Cow::Borrowed(&recording.background_png),
+        })
+        .map_err(&fail)?;
+    writer
+        .attach(&Attachment {
+            log_time: 0,
+            create_time: 0,
+            name: "site.toml".into(),
+            media_type: super::SITE_MEDIA_TYPE.into(),
+            data: Cow::Borrowed(site.source_toml.as_bytes()),
+        })
+        .map_err(&fail)?;
+
+    let mut buffer = Vec::with_capacity(1 << 16);
+    let mut sequence = 0u32;
+    let mut messages = 0u64;
+    let mut put = |writer: &mut Writer<_>, channel_id: u16, nanos: u64, data: &[u8]| {
+        sequence += 1;
+        messages += 1;
+        writer.write_to_known_channel(
+            &MessageHeader {
+                channel_id,
+                sequence,
+                log_time: nanos,
+                publish_time: nanos,
+            },
+            data,
+        )
+    };
+    let encode_error =
+        |what: &str, e: String| BagError::content(path, format!("cannot encode {what}: {e}"));
+    let meta_bytes = tracks_meta(recording).encode_to_vec();
+    put(&mut writer, channels.tracks_meta, 0, &meta_bytes).map_err(&fail)?;
+    encode(&scene::site_scene(site), &mut buffer).map_err(|e| encode_error("the site scene", e))?;
+    put(&mut writer, channels.site, 0, &buffer).map_err(&fail)?;
+    encode(&scene::frame_transforms(recording), &mut buffer)
+        .map_err(|e| encode_error("the frame tree", e))?;
+    put(&mut writer, channels.tf, 0, &buffer).map_err(&fail)?;
+
+    // One thread encodes the per-frame messages while this one writes and compresses them.
+    let rate = recording.meta.frame_rate_hz;
+    let lifetime_nanos = super::frame_nanos(2, rate);
+    let (frames, rows) = rows_by_frame(recording);
+    let total = frames.len() as u64;
+    let (sender, receiver) = std::sync::mpsc::sync_channel::<Result<EncodedFrame, String>>(256);
+    std::thread::scope(|scope| -> Result<(), BagError> {
+        let frames = &frames;
+        let rows = &rows;
+        let channel_ids = (channels.tracks, channels.road_users, channels.poses);
+        scope.spawn(move || {
+            for (&frame, rows) in frames.iter().zip(rows) {
+                let encoded =
+                    encode_frame(recording, frame, rows, rate, lifetime_nanos, channel_ids);
+                if sender.send(encoded).is_err() {
+                    break;
+                }
+            }
+        });
+        for (done, encoded) in receiver.iter().enumerate() {
+            let encoded = encoded.map_err(|e| encode_error("a frame", e))?;
+            for (channel_id, data) in &encoded.messages {
+                put(&mut writer, *channel_id, encoded.nanos, data).map_err(&fail)?;
+            }
+            if done % 256 == 0 {
+                progress(done as u64, total);
+            }
+        }
+        Ok(())
+    })?;
+    writer.finish().map_err(&fail)?;
+    let inner = writer.into_inner();
+    let file = inner.into_inner().map_err(|e| io_error(e.into_error()))?;
+    let bytes = file.metadata().map_err(io_error)?.len();
+    progress(total, total);
+    Ok(ConvertStats {
+        messages,
+        frames: total,
+        bytes,
+    })
+}

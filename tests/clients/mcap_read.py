@@ -1,0 +1,68 @@
+"""Read a roundview MCAP file with the official Python mcap reader: every record with CRC
+validation, every message decoded by mcap-protobuf-support from the file's own schemas, and
+the foxglove.SceneUpdate messages decoded again with Foxglove's published descriptors
+(foxglove-schemas-protobuf). Prints what it found as JSON.
+
+usage: python mcap_read.py FILE.mcap
+"""
+import json
+import sys
+
+from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+from mcap.reader import make_reader
+from mcap_protobuf.decoder import DecoderFactory
+
+counts = {}
+decoded = 0
+scene_entities = 0
+rows = 0
+mismatches = 0
+first_frame = None
+tracks_meta = None
+with open(sys.argv[1], "rb") as f:
+    reader = make_reader(f, decoder_factories=[DecoderFactory()], validate_crcs=True)
+    summary = reader.get_summary()
+    header = reader.get_header()
+    metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+    attachments = [(a.name, a.media_type, len(a.data)) for a in reader.iter_attachments()]
+    last_positions = {}
+    for schema, channel, message, proto in reader.iter_decoded_messages(log_time_order=True):
+        counts[channel.topic] = counts.get(channel.topic, 0) + 1
+        decoded += 1
+        assert message.log_time == message.publish_time
+        if channel.topic == "/round/tracks":
+            rows += len(proto.track_id)
+            if first_frame is None:
+                first_frame = {
+                    "frame": proto.frame,
+                    "log_time": message.log_time,
+                    "track_id": list(proto.track_id)[:3],
+                    "x_center": list(proto.x_center)[:3],
+                }
+            last_positions = {t: (x, y) for t, x, y in zip(proto.track_id, proto.x_center, proto.y_center)}
+        elif channel.topic == "/round/tracks_meta":
+            tracks_meta = {"tracks": len(proto.track_id), "classes": sorted(set(proto.classes if hasattr(proto, "classes") else getattr(proto, "class")))}
+        elif channel.topic == "/scene/road_users":
+            scene = SceneUpdate.FromString(message.data)
+            scene_entities += len(scene.entities)
+            for entity in scene.entities:
+                x, y = last_positions.get(int(entity.id), (None, None))
+                cube = entity.cubes[0]
+                if entity.frame_id != "site" or x is None or abs(cube.pose.position.x - x) > 1e-9 or abs(cube.pose.position.y - y) > 1e-9:
+                    mismatches += 1
+
+print(json.dumps({
+    "profile": header.profile,
+    "library": header.library,
+    "counts": counts,
+    "decoded": decoded,
+    "rows": rows,
+    "scene_entities": scene_entities,
+    "scene_mismatches": mismatches,
+    "first_frame": first_frame,
+    "tracks_meta": tracks_meta,
+    "metadata": metadata,
+    "attachments": attachments,
+    "chunk_compression": sorted({c.compression for c in summary.chunk_indexes}),
+    "message_index_chunks": sum(1 for c in summary.chunk_indexes if c.message_index_offsets),
+}))
