@@ -9,6 +9,9 @@
 pub mod bag;
 pub mod cli;
 pub mod config;
+pub mod dataset;
+pub mod metrics;
+pub mod model;
 pub mod round;
 pub mod site;
 pub mod style;

@@ -114,28 +114,15 @@ fn add_channels<W: std::io::Write + std::io::Seek>(
     })
 }
 
-/// The rows of each frame, in track order: a counting sort of the rows by frame.
-pub(crate) fn rows_by_frame(recording: &Recording) -> (Vec<u32>, Vec<Vec<usize>>) {
-    let tracks = &recording.tracks;
-    let Some(&last) = tracks.frame.iter().max() else {
-        return (Vec::new(), Vec::new());
-    };
-    let mut counts = vec![0usize; last as usize + 1];
-    for &frame in &tracks.frame {
-        counts[frame as usize] += 1;
-    }
-    let mut buckets: Vec<Vec<usize>> = counts.iter().map(|&n| Vec::with_capacity(n)).collect();
-    for (row, &frame) in tracks.frame.iter().enumerate() {
-        buckets[frame as usize].push(row);
-    }
-    let frames: Vec<u32> = (0..=last)
-        .filter(|&f| !buckets[f as usize].is_empty())
-        .collect();
-    let rows = frames
-        .iter()
-        .map(|&f| std::mem::take(&mut buckets[f as usize]))
-        .collect();
-    (frames, rows)
+/// The frames that have rows, and their rows in track order.
+fn rows_by_frame(recording: &Recording) -> (Vec<u32>, Vec<Vec<usize>>) {
+    let buckets = recording.rows_by_frame();
+    buckets
+        .into_iter()
+        .enumerate()
+        .filter(|(_, rows)| !rows.is_empty())
+        .map(|(frame, rows)| (frame as u32, rows))
+        .unzip()
 }
 
 fn track_frame(recording: &Recording, frame: u32, rows: &[usize]) -> TrackFrame {

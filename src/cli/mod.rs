@@ -2,11 +2,14 @@
 //! library and prints. Results go to stdout, diagnostics to stderr; an error prints its
 //! chain once and exits with code 1 (usage errors: 2).
 
+mod anchors;
 mod convert;
+mod eval;
 mod export;
 mod info;
 mod inspect;
 mod synth;
+mod train;
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -42,6 +45,12 @@ pub enum Command {
     Export(export::ExportArgs),
     /// Show what an MCAP recording holds.
     Info(info::InfoArgs),
+    /// Compute the 24 maneuver anchors from a dataset's training split.
+    Anchors(anchors::AnchorsArgs),
+    /// Train a predictor variant and write a model directory.
+    Train(train::TrainArgs),
+    /// Evaluate trained models and the physics baselines (the paper's table).
+    Eval(eval::EvalArgs),
 }
 
 /// Runs the command line and returns the process's exit code.
@@ -74,6 +83,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Convert(args) => convert::run(args, progress),
         Command::Export(args) => export::run(args),
         Command::Info(args) => info::run(args),
+        Command::Anchors(args) => anchors::run(args),
+        Command::Train(args) => train::run(args, progress),
+        Command::Eval(args) => eval::run(args),
     }
 }
 

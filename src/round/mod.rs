@@ -233,4 +233,21 @@ impl Recording {
     pub fn frame_rate_hz(&self) -> f64 {
         self.meta.frame_rate_hz
     }
+
+    /// The rows of every frame (index = frame, 0 ..= the last frame with a row), each in track
+    /// order: a counting sort of the rows by frame.
+    pub fn rows_by_frame(&self) -> Vec<Vec<usize>> {
+        let Some(&last) = self.tracks.frame.iter().max() else {
+            return Vec::new();
+        };
+        let mut counts = vec![0usize; last as usize + 1];
+        for &frame in &self.tracks.frame {
+            counts[frame as usize] += 1;
+        }
+        let mut buckets: Vec<Vec<usize>> = counts.iter().map(|&n| Vec::with_capacity(n)).collect();
+        for (row, &frame) in self.tracks.frame.iter().enumerate() {
+            buckets[frame as usize].push(row);
+        }
+        buckets
+    }
 }

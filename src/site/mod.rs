@@ -11,6 +11,7 @@ use geo::{Coord, LineString, Polygon};
 use serde::Deserialize;
 
 pub use lookup::ZoneIndex;
+pub(crate) use render::encode_rgb_png;
 pub use render::render_background_png;
 
 /// The Neuweiler site file, embedded so that the binary works from any folder.

@@ -223,7 +223,7 @@ pub fn render_background_png(site: &Site) -> Result<Vec<u8>, SiteError> {
 }
 
 /// Encodes an opaque pixmap as an 8-bit RGB PNG (RounD's backgrounds have no alpha).
-fn encode_rgb_png(pixmap: &Pixmap) -> Result<Vec<u8>, String> {
+pub(crate) fn encode_rgb_png(pixmap: &Pixmap) -> Result<Vec<u8>, String> {
     let rgb: Vec<u8> = pixmap
         .data()
         .chunks_exact(4)

@@ -4,5 +4,6 @@
 mod bag;
 mod clients;
 mod inspect;
+mod model;
 mod synth;
 mod util;

@@ -1,0 +1,68 @@
+//! `roundview anchors`: compute the 24 anchors from a dataset's training split.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::Args;
+
+use crate::config::MethodConfig;
+use crate::dataset::{Split, compute_anchors, render_anchors_png, samples_of};
+use crate::model::TrainingConfig;
+
+/// Arguments of `roundview anchors`.
+#[derive(Debug, Args)]
+pub struct AnchorsArgs {
+    /// A dataset folder (or one recording).
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Only these recordings (comma-separated ids).
+    #[arg(long, value_delimiter = ',')]
+    pub recordings: Option<Vec<u32>>,
+    /// Where to write the anchors (JSON).
+    #[arg(long, short)]
+    pub out: PathBuf,
+    /// Also draw them into this PNG.
+    #[arg(long)]
+    pub png: Option<PathBuf>,
+    /// Site file (default: the embedded Neuweiler site).
+    #[arg(long)]
+    pub site: Option<PathBuf>,
+}
+
+/// Runs `roundview anchors`.
+pub fn run(args: AnchorsArgs) -> anyhow::Result<()> {
+    let site = super::load_site(args.site.as_deref())?;
+    let method = MethodConfig::default();
+    let training = TrainingConfig::default();
+    let set = samples_of(&args.data, args.recordings.as_deref(), &site, &method)
+        .with_context(|| format!("failed to read samples from {}", args.data.display()))?;
+    let train = set.indices(Split::Train);
+    let anchors = compute_anchors(
+        &set,
+        &train,
+        method.num_locations,
+        method.num_acceleration_classes,
+        training.anchor_min_samples,
+        training.anchor_keep_fraction,
+    )
+    .with_context(|| format!("{}: no anchors", args.data.display()))?;
+    let json = serde_json::to_string_pretty(&anchors)? + "\n";
+    crate::round::write_atomically(&args.out, json.as_bytes())
+        .context("failed to write the anchors")?;
+    if let Some(png) = &args.png {
+        let bytes = render_anchors_png(&anchors)
+            .map_err(anyhow::Error::msg)
+            .context("failed to draw the anchors")?;
+        crate::round::write_atomically(png, &bytes)
+            .context("failed to write the anchors' image")?;
+    }
+    let fallbacks = anchors.source.iter().filter(|s| *s != "pair").count();
+    super::print(&format!(
+        "{} anchors from {} training samples ({} with a complete future); {} fall back to a coarser set\n  {}\n",
+        anchors.len(),
+        train.len(),
+        train.iter().filter(|&&i| set.complete_future(i)).count(),
+        fallbacks,
+        super::shown(&args.out).display()
+    ))
+}

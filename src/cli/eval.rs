@@ -1,0 +1,87 @@
+//! `roundview eval`: the paper's table for trained models and the physics baselines.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::Args;
+
+use crate::dataset::{Split, samples_of};
+use crate::metrics::{evaluate_baseline, evaluate_model, table};
+use crate::model::{Baseline, Predictor};
+
+/// Arguments of `roundview eval`.
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// A dataset folder (or one recording).
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Only these recordings (comma-separated ids).
+    #[arg(long, value_delimiter = ',')]
+    pub recordings: Option<Vec<u32>>,
+    /// Model directories (comma-separated), e.g. assets/models/2d,assets/models/3d-a.
+    #[arg(long, value_delimiter = ',', required = true)]
+    pub models: Vec<PathBuf>,
+    /// Which split to evaluate on.
+    #[arg(long, value_enum, default_value = "test")]
+    pub split: SplitArg,
+    /// Also write the figures as JSON here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Site file (default: the embedded Neuweiler site).
+    #[arg(long)]
+    pub site: Option<PathBuf>,
+}
+
+/// A split on the command line.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum SplitArg {
+    /// Training split.
+    Train,
+    /// Validation split.
+    Validation,
+    /// Test split.
+    Test,
+}
+
+/// Runs `roundview eval`.
+pub fn run(args: EvalArgs) -> anyhow::Result<()> {
+    let site = super::load_site(args.site.as_deref())?;
+    let predictors = args
+        .models
+        .iter()
+        .map(|dir| {
+            Predictor::load(dir)
+                .with_context(|| format!("failed to load the model {}", dir.display()))
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let method = &predictors[0].config.method;
+    let set = samples_of(&args.data, args.recordings.as_deref(), &site, method)
+        .with_context(|| format!("failed to read samples from {}", args.data.display()))?;
+    let split = match args.split {
+        SplitArg::Train => Split::Train,
+        SplitArg::Validation => Split::Validation,
+        SplitArg::Test => Split::Test,
+    };
+    let indices = set.indices(split);
+    if indices.is_empty() {
+        anyhow::bail!("{}: no {split:?} samples", args.data.display());
+    }
+    let step_s = method.downsample as f64 / 25.0;
+    let mut rows = Vec::new();
+    for predictor in &predictors {
+        rows.extend(evaluate_model(predictor, &set, &indices, step_s)?);
+    }
+    for baseline in [Baseline::Cv, Baseline::Ctrv] {
+        rows.push(evaluate_baseline(&set, &indices, baseline, step_s));
+    }
+    if let Some(path) = &args.json {
+        let json = serde_json::to_string_pretty(&rows)? + "\n";
+        crate::round::write_atomically(path, json.as_bytes())
+            .context("failed to write the JSON figures")?;
+    }
+    super::print(&format!(
+        "{} {split:?} samples\n{}",
+        indices.len(),
+        table(&rows)
+    ))
+}

@@ -1,0 +1,191 @@
+//! `roundview train`: train a variant on a dataset and write a model directory.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::Args;
+
+use crate::dataset::{Split, compute_anchors, samples_of};
+use crate::metrics::{evaluate_model, table};
+use crate::model::{
+    COMMAND_FILE, EpochReport, METRICS_FILE, Phase, Predictor, PredictorConfig, TrainProgress,
+    Variant, train,
+};
+
+/// Arguments of `roundview train`.
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    /// A dataset folder (or one recording).
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Only these recordings (comma-separated ids).
+    #[arg(long, value_delimiter = ',')]
+    pub recordings: Option<Vec<u32>>,
+    /// The variant to train.
+    #[arg(long, value_enum, default_value = "3d-a")]
+    pub variant: Variant,
+    /// The model directory to write.
+    #[arg(long, short)]
+    pub out: PathBuf,
+    /// A configuration (JSON, the fields of config.json) to start from.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Epochs of MSE (overrides the configuration).
+    #[arg(long)]
+    pub mse_epochs: Option<usize>,
+    /// Epochs of NLL (overrides the configuration).
+    #[arg(long)]
+    pub nll_epochs: Option<usize>,
+    /// Train on at most this many samples per epoch, drawn anew each epoch.
+    #[arg(long)]
+    pub max_samples_per_epoch: Option<usize>,
+    /// Seed.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Continue from the directory's checkpoint.
+    #[arg(long)]
+    pub resume: bool,
+    /// Site file (default: the embedded Neuweiler site).
+    #[arg(long)]
+    pub site: Option<PathBuf>,
+}
+
+struct Bar(Option<indicatif::ProgressBar>);
+
+impl TrainProgress for Bar {
+    fn batch(
+        &mut self,
+        epoch: usize,
+        phase: Phase,
+        done: usize,
+        total: usize,
+        loss: f64,
+        samples_per_s: f64,
+    ) {
+        if let Some(bar) = &self.0 {
+            bar.set_length(total as u64);
+            bar.set_position(done as u64);
+            bar.set_message(format!(
+                "epoch {epoch} ({phase:?}) loss {loss:.3}, {samples_per_s:.0} samples/s"
+            ));
+        }
+    }
+
+    fn epoch(&mut self, report: &EpochReport, kept: bool) {
+        let line = format!(
+            "epoch {} ({:?}): train {:.4}, validation {:.4}, {:.0} samples/s{}",
+            report.epoch,
+            report.phase,
+            report.train_loss,
+            report.validation_loss,
+            report.samples_per_s,
+            if kept { "  (kept)" } else { "" }
+        );
+        match &self.0 {
+            Some(bar) => bar.println(line),
+            None => eprintln!("{line}"),
+        }
+    }
+}
+
+/// Runs `roundview train`.
+pub fn run(args: TrainArgs, progress: bool) -> anyhow::Result<()> {
+    let site = super::load_site(args.site.as_deref())?;
+    let mut config = match &args.config {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("failed to read {}", path.display()))?;
+            let mut c: PredictorConfig = serde_json::from_str(&text)
+                .with_context(|| format!("failed to parse {}", path.display()))?;
+            c.variant = args.variant;
+            c
+        }
+        None => PredictorConfig::new(args.variant),
+    };
+    if let Some(n) = args.mse_epochs {
+        config.training.mse_epochs = n;
+    }
+    if let Some(n) = args.nll_epochs {
+        config.training.nll_epochs = n;
+    }
+    if let Some(n) = args.max_samples_per_epoch {
+        config.training.max_samples_per_epoch = n;
+    }
+    if let Some(seed) = args.seed {
+        config.training.seed = seed;
+    }
+    let set = samples_of(
+        &args.data,
+        args.recordings.as_deref(),
+        &site,
+        &config.method,
+    )
+    .with_context(|| format!("failed to read samples from {}", args.data.display()))?;
+    let (train_n, validation_n, test_n) = (
+        set.indices(Split::Train).len(),
+        set.indices(Split::Validation).len(),
+        set.indices(Split::Test).len(),
+    );
+    eprintln!(
+        "{} samples: {train_n} train, {validation_n} validation, {test_n} test",
+        set.len()
+    );
+    let anchors = if config.variant.uses_anchors() {
+        Some(
+            compute_anchors(
+                &set,
+                &set.indices(Split::Train),
+                config.method.num_locations,
+                config.method.num_acceleration_classes,
+                config.training.anchor_min_samples,
+                config.training.anchor_keep_fraction,
+            )
+            .context("failed to compute the anchors")?,
+        )
+    } else {
+        None
+    };
+    let mut predictor = Predictor::new(config, anchors).context("failed to build the model")?;
+    let bar = super::progress_bar(progress, "training");
+    let state = train(
+        &mut predictor,
+        &set,
+        &args.out,
+        args.resume,
+        &mut Bar(bar.clone()),
+    )
+    .context("training failed")?;
+    if let Some(bar) = bar {
+        bar.finish_and_clear();
+    }
+    predictor
+        .save(&args.out)
+        .context("failed to save the model")?;
+    let step_s = predictor.config.method.downsample as f64 / 25.0;
+    let figures = evaluate_model(&predictor, &set, &set.indices(Split::Test), step_s)
+        .context("failed to evaluate the model")?;
+    let metrics = serde_json::json!({
+        "test_samples": test_n,
+        "train_samples": train_n,
+        "validation_samples": validation_n,
+        "best_epoch": state.best.map(|b| b.0),
+        "epochs": state.epochs,
+        "figures": figures,
+    });
+    crate::round::write_atomically(
+        &args.out.join(METRICS_FILE),
+        (serde_json::to_string_pretty(&metrics)? + "\n").as_bytes(),
+    )?;
+    let command: Vec<String> = std::env::args().collect();
+    crate::round::write_atomically(
+        &args.out.join(COMMAND_FILE),
+        (command.join(" ") + "\n").as_bytes(),
+    )?;
+    super::print(&format!(
+        "trained {} ({} parameters), kept epoch {:?}\n{}",
+        predictor.config.variant.name(),
+        predictor.num_parameters(),
+        state.best.map(|b| b.0),
+        table(&figures)
+    ))
+}

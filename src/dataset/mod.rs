@@ -1,0 +1,34 @@
+//! Learning samples of the method: per-row zone and maneuver labels (`labels`), history and
+//! future windows with neighbours and the split (`samples`), the anchors (`anchors`), and
+//! batches of tensors with a variable number of neighbours (`batch`).
+
+mod anchors;
+mod batch;
+mod labels;
+mod samples;
+
+pub use anchors::{AnchorError, Anchors, compute_anchors, render_anchors_png};
+pub use batch::{Batch, make_batch};
+pub use labels::{EXCLUDED_ZONES, RowLabels, label_rows};
+pub use samples::{SampleMeta, SampleSet, Split, samples, split_of_tracks, wrap_angle};
+
+use std::path::Path;
+
+use crate::config::MethodConfig;
+use crate::round::{RoundError, read_recording, resolve_recordings};
+use crate::site::Site;
+
+/// The samples of every recording of a folder (or of one recording), for `site`.
+pub fn samples_of(
+    path: &Path,
+    recording_ids: Option<&[u32]>,
+    site: &Site,
+    config: &MethodConfig,
+) -> Result<SampleSet, RoundError> {
+    let mut set = SampleSet::default();
+    for files in resolve_recordings(path, recording_ids)? {
+        let recording = read_recording(&files)?;
+        set.extend(samples(&recording, site, config));
+    }
+    Ok(set)
+}

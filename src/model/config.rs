@@ -1,0 +1,169 @@
+//! The predictor's configuration: the variant, the layer sizes, the training schedule; with
+//! the method's sample conventions, one serde struct saved beside every model.
+
+use serde::{Deserialize, Serialize};
+
+use crate::config::MethodConfig;
+
+/// The paper's trained variants.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
+pub enum Variant {
+    /// x, y in; the decoder regresses a bivariate Gaussian future directly.
+    #[serde(rename = "2d")]
+    #[value(name = "2d")]
+    TwoD,
+    /// x, y, heading in; a trivariate Gaussian future.
+    #[serde(rename = "3d")]
+    #[value(name = "3d")]
+    ThreeD,
+    /// 3D with the decoder conditioned on the maneuvers.
+    #[serde(rename = "3d-m")]
+    #[value(name = "3d-m")]
+    ThreeDM,
+    /// 3D-M predicting residuals to the 24 anchors.
+    #[serde(rename = "3d-a")]
+    #[value(name = "3d-a")]
+    ThreeDA,
+}
+
+impl Variant {
+    /// The paper's name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Variant::TwoD => "2D",
+            Variant::ThreeD => "3D",
+            Variant::ThreeDM => "3D-M",
+            Variant::ThreeDA => "3D-A",
+        }
+    }
+
+    /// Input (and output) dimensions per point: 2 (x, y) or 3 (x, y, heading).
+    pub fn dims(self) -> usize {
+        if self == Variant::TwoD { 2 } else { 3 }
+    }
+
+    /// Whether the decoder is conditioned on maneuvers (and the heads are trained).
+    pub fn uses_maneuvers(self) -> bool {
+        matches!(self, Variant::ThreeDM | Variant::ThreeDA)
+    }
+
+    /// Whether the decoder predicts residuals to the anchors.
+    pub fn uses_anchors(self) -> bool {
+        self == Variant::ThreeDA
+    }
+}
+
+/// Layer sizes (METHOD.md).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ModelConfig {
+    /// Input embedding width.
+    pub input_embedding: usize,
+    /// Encoder LSTM hidden size.
+    pub encoder_hidden: usize,
+    /// Ego encoding width.
+    pub ego_embedding: usize,
+    /// Neighbour pose embedding width.
+    pub pose_embedding: usize,
+    /// Pooling MLP width (the paper says 256, the published code 64).
+    pub pooling: usize,
+    /// Decoder LSTM hidden size.
+    pub decoder_hidden: usize,
+    /// Leaky ReLU slope.
+    pub leaky_slope: f64,
+    /// rho = bound * tanh(.).
+    pub rho_bound: f64,
+}
+
+impl Default for ModelConfig {
+    fn default() -> Self {
+        ModelConfig {
+            input_embedding: 16,
+            encoder_hidden: 32,
+            ego_embedding: 16,
+            pose_embedding: 32,
+            pooling: 64,
+            decoder_hidden: 64,
+            leaky_slope: 0.1,
+            rho_bound: 0.4,
+        }
+    }
+}
+
+/// The training schedule (METHOD.md).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrainingConfig {
+    /// Adam learning rate.
+    pub learning_rate: f64,
+    /// Batch size.
+    pub batch_size: usize,
+    /// Gradient-norm clip.
+    pub clip_norm: f64,
+    /// Epochs of masked MSE.
+    pub mse_epochs: usize,
+    /// Epochs of masked NLL + maneuver cross-entropy.
+    pub nll_epochs: usize,
+    /// Seed of initialisation and shuffling.
+    pub seed: u64,
+    /// Anchors: minimum samples of a (location, acceleration) pair before falling back.
+    pub anchor_min_samples: usize,
+    /// Anchors: share of the endpoint-distance distribution kept (the middle).
+    pub anchor_keep_fraction: f64,
+    /// Train on at most this many samples per epoch (0 = all), drawn anew each epoch.
+    pub max_samples_per_epoch: usize,
+}
+
+impl Default for TrainingConfig {
+    fn default() -> Self {
+        TrainingConfig {
+            learning_rate: 1e-3,
+            batch_size: 128,
+            clip_norm: 10.0,
+            mse_epochs: 5,
+            nll_epochs: 3,
+            seed: 1,
+            anchor_min_samples: 20,
+            anchor_keep_fraction: 0.8,
+            max_samples_per_epoch: 0,
+        }
+    }
+}
+
+/// Everything a model directory's config.json holds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PredictorConfig {
+    /// The variant.
+    pub variant: Variant,
+    /// The method's sample conventions.
+    #[serde(default)]
+    pub method: MethodConfig,
+    /// Layer sizes.
+    #[serde(default)]
+    pub model: ModelConfig,
+    /// Training schedule.
+    #[serde(default)]
+    pub training: TrainingConfig,
+}
+
+impl PredictorConfig {
+    /// The default configuration of a variant.
+    pub fn new(variant: Variant) -> PredictorConfig {
+        PredictorConfig {
+            variant,
+            method: MethodConfig::default(),
+            model: ModelConfig::default(),
+            training: TrainingConfig::default(),
+        }
+    }
+
+    /// Number of modes: 24 with maneuvers, 1 without.
+    pub fn num_modes(&self) -> usize {
+        if self.variant.uses_maneuvers() {
+            self.method.num_locations * self.method.num_acceleration_classes
+        } else {
+            1
+        }
+    }
+}

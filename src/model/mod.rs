@@ -1,0 +1,72 @@
+//! The predictor in candle (Hasan et al., 2021, METHOD.md): the network and its variants
+//! (2D, 3D, 3D-M, 3D-A), the losses, training, the physics baselines, and `Predictor`, which
+//! loads a model directory and predicts the 24-mode Gaussian mixture.
+
+mod config;
+mod loss;
+mod lstm;
+mod net;
+mod physics;
+mod predictor;
+mod train;
+
+#[cfg(test)]
+mod tests;
+
+use std::path::PathBuf;
+
+pub use config::{ModelConfig, PredictorConfig, TrainingConfig, Variant};
+pub use loss::{cross_entropy, gaussian_nll, masked_mse, masked_nll};
+pub use lstm::Lstm;
+pub use net::{Decoded, Encoded, Net};
+pub use physics::{Baseline, baseline_future};
+pub use predictor::{
+    ANCHORS_FILE, COMMAND_FILE, CONFIG_FILE, LossParts, METRICS_FILE, Phase, Prediction, Predictor,
+    WEIGHTS_FILE,
+};
+pub use train::{
+    CHECKPOINT_STATE, CHECKPOINT_WEIGHTS, EpochReport, Silent, TrainProgress, TrainState,
+    evaluate_loss, train, train_step,
+};
+
+/// Errors of building, loading, training and running a predictor.
+#[derive(Debug, thiserror::Error)]
+pub enum ModelError {
+    /// A tensor operation failed.
+    #[error("tensor operation failed: {0}")]
+    Candle(#[from] candle_core::Error),
+    /// A file could not be read or written.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The operating system's error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A model file is malformed or does not match the configuration.
+    #[error("{}: {message}", path.display())]
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// Something the model needs is missing.
+    #[error("missing {0}")]
+    Missing(String),
+    /// Anchors of the wrong shape.
+    #[error(transparent)]
+    Anchors(#[from] crate::dataset::AnchorError),
+    /// Not enough samples.
+    #[error("no usable samples: {0}")]
+    NoSamples(String),
+    /// The loss became NaN or infinite.
+    #[error("training diverged (non-finite loss) in epoch {epoch}, batch {batch}")]
+    Diverged {
+        /// Epoch.
+        epoch: usize,
+        /// Batch.
+        batch: usize,
+    },
+}

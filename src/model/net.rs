@@ -1,0 +1,276 @@
+//! The network of Hasan et al. (2021), "Maneuver-based Anchor Trajectory Hypotheses at
+//! Roundabouts": a shared input embedding and LSTM encoder for the ego and its neighbours,
+//! max-pooling over the neighbours' encodings and relative poses, two maneuver heads, and an
+//! LSTM decoder conditioned on the maneuvers that outputs a Gaussian per future step.
+//! Weight names mirror the module tree (`encoder.weight_ih`, `pool.bn.running_mean`, ...).
+
+use candle_core::{D, DType, Device, Module, Result, Tensor, Var};
+use candle_nn::{Linear, VarBuilder, VarMap, linear};
+
+use super::config::{PredictorConfig, Variant};
+use super::lstm::{Lstm, linear_leaky};
+use crate::dataset::Batch;
+
+/// BatchNorm over features (N, C): batch statistics while training (and updating the running
+/// ones), running statistics in evaluation.
+#[derive(Debug, Clone)]
+pub struct BatchNorm1d {
+    weight: Tensor,
+    bias: Tensor,
+    running_mean: Var,
+    running_var: Var,
+    momentum: f64,
+    eps: f64,
+}
+
+impl BatchNorm1d {
+    fn new(features: usize, vb: VarBuilder, varmap: &VarMap) -> Result<BatchNorm1d> {
+        let weight = vb.get_with_hints(features, "weight", candle_nn::Init::Const(1.0))?;
+        let bias = vb.get_with_hints(features, "bias", candle_nn::Init::Const(0.0))?;
+        vb.get_with_hints(features, "running_mean", candle_nn::Init::Const(0.0))?;
+        vb.get_with_hints(features, "running_var", candle_nn::Init::Const(1.0))?;
+        let var = |name: &str| -> Result<Var> {
+            let key = format!("{}.{name}", vb.prefix());
+            let data = varmap
+                .data()
+                .lock()
+                .map_err(|_| candle_core::Error::Msg("variable map poisoned".into()))?;
+            data.get(&key)
+                .cloned()
+                .ok_or_else(|| candle_core::Error::Msg(format!("missing variable {key}")))
+        };
+        Ok(BatchNorm1d {
+            weight,
+            bias,
+            running_mean: var("running_mean")?,
+            running_var: var("running_var")?,
+            momentum: 0.1,
+            eps: 1e-5,
+        })
+    }
+
+    fn forward_t(&self, x: &Tensor, train: bool) -> Result<Tensor> {
+        let n = x.dim(0)?;
+        let (mean, var) = if train && n > 1 {
+            let mean = x.mean_keepdim(0)?;
+            let centred = x.broadcast_sub(&mean)?;
+            let var = centred.sqr()?.mean_keepdim(0)?;
+            let unbiased = (var.detach() * (n as f64 / (n as f64 - 1.0)))?;
+            let m = self.momentum;
+            self.running_mean.set(
+                &((self.running_mean.as_tensor() * (1.0 - m))? + (mean.detach().squeeze(0)? * m)?)?,
+            )?;
+            self.running_var.set(
+                &((self.running_var.as_tensor() * (1.0 - m))? + (unbiased.squeeze(0)? * m)?)?,
+            )?;
+            (mean, var)
+        } else {
+            (
+                self.running_mean.as_detached_tensor().unsqueeze(0)?,
+                self.running_var.as_detached_tensor().unsqueeze(0)?,
+            )
+        };
+        x.broadcast_sub(&mean)?
+            .broadcast_div(&(var + self.eps)?.sqrt()?)?
+            .broadcast_mul(&self.weight)?
+            .broadcast_add(&self.bias)
+    }
+}
+
+/// The encodings of a batch.
+#[derive(Debug, Clone)]
+pub struct Encoded {
+    /// (B, pooling + ego_embedding): [pooled neighbours, ego].
+    pub context: Tensor,
+    /// (B, locations) logits of the location head, for variants with maneuvers.
+    pub location_logits: Option<Tensor>,
+    /// (B, accelerations) logits of the acceleration head.
+    pub acceleration_logits: Option<Tensor>,
+}
+
+/// The decoder's Gaussian per future step.
+#[derive(Debug, Clone)]
+pub struct Decoded {
+    /// (M, F, d) means (residuals to the anchor for 3D-A).
+    pub mean: Tensor,
+    /// (M, F, d) standard deviations.
+    pub sigma: Tensor,
+    /// (M, F) correlation shared by the pairs.
+    pub rho: Tensor,
+}
+
+/// The network.
+#[derive(Debug, Clone)]
+pub struct Net {
+    config: PredictorConfig,
+    embed: Linear,
+    encoder: Lstm,
+    ego: Linear,
+    pose: Linear,
+    pool_fc: Linear,
+    pool_bn: BatchNorm1d,
+    location_head: Option<Linear>,
+    acceleration_head: Option<Linear>,
+    decoder: Lstm,
+    output: Linear,
+}
+
+impl Net {
+    /// Builds the network of `config` under `vb` (backed by `varmap`).
+    pub fn new(config: &PredictorConfig, vb: VarBuilder, varmap: &VarMap) -> Result<Net> {
+        let m = &config.model;
+        let d = config.variant.dims();
+        let context = m.pooling + m.ego_embedding;
+        let maneuvers = config.variant.uses_maneuvers();
+        let (locations, accelerations) = (
+            config.method.num_locations,
+            config.method.num_acceleration_classes,
+        );
+        let decoder_input = context
+            + if maneuvers {
+                locations + accelerations
+            } else {
+                0
+            };
+        let outputs = if d == 2 { 5 } else { 7 };
+        Ok(Net {
+            config: config.clone(),
+            embed: linear(d, m.input_embedding, vb.pp("embed"))?,
+            encoder: Lstm::new(m.input_embedding, m.encoder_hidden, vb.pp("encoder"))?,
+            ego: linear(m.encoder_hidden, m.ego_embedding, vb.pp("ego"))?,
+            pose: linear(d, m.pose_embedding, vb.pp("pool.pose"))?,
+            pool_fc: linear(
+                m.encoder_hidden + m.pose_embedding,
+                m.pooling,
+                vb.pp("pool.fc"),
+            )?,
+            pool_bn: BatchNorm1d::new(m.pooling, vb.pp("pool.bn"), varmap)?,
+            location_head: maneuvers
+                .then(|| linear(context, locations, vb.pp("heads.location")))
+                .transpose()?,
+            acceleration_head: maneuvers
+                .then(|| linear(context, accelerations, vb.pp("heads.acceleration")))
+                .transpose()?,
+            decoder: Lstm::new(decoder_input, m.decoder_hidden, vb.pp("decoder"))?,
+            output: linear(m.decoder_hidden, outputs, vb.pp("output"))?,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &PredictorConfig {
+        &self.config
+    }
+
+    /// Encodes the ego and its neighbours.
+    pub fn encode(&self, batch: &Batch, train: bool) -> Result<Encoded> {
+        let slope = self.config.model.leaky_slope;
+        let d = self.config.variant.dims();
+        let b = batch.ego_history.dim(0)?;
+        let n = batch.neighbour_history.dim(0)?;
+        let ego = batch.ego_history.narrow(2, 0, d)?;
+        let sequences = if n > 0 {
+            Tensor::cat(&[&ego, &batch.neighbour_history.narrow(2, 0, d)?], 0)?
+        } else {
+            ego
+        };
+        let embedded = linear_leaky(&self.embed, &sequences, slope)?;
+        let hidden = self.encoder.last_hidden(&embedded)?;
+        let ego_hidden = hidden.narrow(0, 0, b)?;
+        let ego = linear_leaky(&self.ego, &ego_hidden, slope)?;
+        let pooling = self.config.model.pooling;
+        let pooled = if n > 0 {
+            let neighbours = hidden.narrow(0, b, n)?;
+            let poses = self.pose.forward(&batch.neighbour_pose.narrow(1, 0, d)?)?;
+            let features = self
+                .pool_fc
+                .forward(&Tensor::cat(&[&neighbours, &poses], 1)?)?;
+            let features = self.pool_bn.forward_t(&features, train)?.relu()?;
+            // Features are >= 0 after the ReLU, so the zero row used for missing neighbours
+            // never wins a max that has a real neighbour, and an ego with none gets zeros.
+            let zero = Tensor::zeros((1, pooling), features.dtype(), features.device())?;
+            Tensor::cat(&[&features, &zero], 0)?
+                .index_select(&batch.pool_index, 0)?
+                .reshape((b, batch.max_neighbours, pooling))?
+                .max(1)?
+        } else {
+            Tensor::zeros((b, pooling), ego.dtype(), ego.device())?
+        };
+        let context = Tensor::cat(&[&pooled, &ego], 1)?;
+        let location_logits = self
+            .location_head
+            .as_ref()
+            .map(|h| h.forward(&context))
+            .transpose()?;
+        let acceleration_logits = self
+            .acceleration_head
+            .as_ref()
+            .map(|h| h.forward(&context))
+            .transpose()?;
+        Ok(Encoded {
+            context,
+            location_logits,
+            acceleration_logits,
+        })
+    }
+
+    /// Decodes contexts (M, C), conditioned on one-hot maneuvers (M, locations +
+    /// accelerations) for the variants that use them.
+    pub fn decode(&self, context: &Tensor, maneuvers: Option<&Tensor>) -> Result<Decoded> {
+        let input = match maneuvers {
+            Some(one_hot) => Tensor::cat(&[context, one_hot], 1)?,
+            None => context.clone(),
+        };
+        let steps = self.config.method.future_steps;
+        let projected = self.decoder.project(&input)?;
+        let hidden = self.decoder.unroll_constant(&projected, steps)?;
+        let out = self.output.forward(&hidden)?;
+        let d = self.config.variant.dims();
+        Ok(Decoded {
+            mean: out.narrow(D::Minus1, 0, d)?,
+            sigma: out.narrow(D::Minus1, d, d)?.exp()?,
+            rho: (out
+                .narrow(D::Minus1, 2 * d, 1)?
+                .squeeze(D::Minus1)?
+                .tanh()?
+                * self.config.model.rho_bound)?,
+        })
+    }
+
+    /// One-hot maneuvers (M, locations + accelerations) for location and acceleration
+    /// indices (M,).
+    pub fn one_hot(&self, location: &Tensor, acceleration: &Tensor) -> Result<Tensor> {
+        let (l, a) = (
+            self.config.method.num_locations,
+            self.config.method.num_acceleration_classes,
+        );
+        let device = location.device();
+        let eye_l = Tensor::eye(l, DType::F32, device)?;
+        let eye_a = Tensor::eye(a, DType::F32, device)?;
+        Tensor::cat(
+            &[
+                eye_l.index_select(location, 0)?,
+                eye_a.index_select(acceleration, 0)?,
+            ],
+            1,
+        )
+    }
+
+    /// The maneuver indices of every mode k = acceleration * locations + location.
+    pub fn mode_maneuvers(&self, device: &Device) -> Result<(Tensor, Tensor)> {
+        let (l, a) = (
+            self.config.method.num_locations,
+            self.config.method.num_acceleration_classes,
+        );
+        let location: Vec<u32> = (0..l * a).map(|k| (k % l) as u32).collect();
+        let acceleration: Vec<u32> = (0..l * a).map(|k| (k / l) as u32).collect();
+        Ok((
+            Tensor::new(location, device)?,
+            Tensor::new(acceleration, device)?,
+        ))
+    }
+
+    /// The variant.
+    pub fn variant(&self) -> Variant {
+        self.config.variant
+    }
+}

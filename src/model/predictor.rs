@@ -1,0 +1,431 @@
+//! `Predictor`: a network with its configuration and anchors, created fresh (seeded) or
+//! loaded from a model directory, giving the training losses and the 24-mode prediction.
+
+use std::path::{Path, PathBuf};
+
+use candle_core::{D, DType, Device, IndexOp, Tensor};
+use candle_nn::{VarBuilder, VarMap, ops::softmax_last_dim};
+use rand::{RngExt, SeedableRng, rngs::ChaCha8Rng};
+
+use super::ModelError;
+use super::config::PredictorConfig;
+use super::loss::{cross_entropy, masked_mse, masked_nll};
+use super::net::Net;
+use crate::dataset::{Anchors, Batch};
+
+/// File names of a model directory.
+pub const WEIGHTS_FILE: &str = "model.safetensors";
+/// The configuration.
+pub const CONFIG_FILE: &str = "config.json";
+/// The anchors.
+pub const ANCHORS_FILE: &str = "anchors.json";
+/// The evaluation figures.
+pub const METRICS_FILE: &str = "metrics.json";
+/// The command that produced the model.
+pub const COMMAND_FILE: &str = "command.txt";
+
+/// Which loss a training epoch uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Phase {
+    /// Masked MSE of the means.
+    Mse,
+    /// Masked NLL plus the maneuver cross-entropy.
+    Nll,
+}
+
+/// The parts of a loss, for reports.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct LossParts {
+    /// The trajectory term (MSE or NLL).
+    pub trajectory: f64,
+    /// The maneuver cross-entropy (0 without maneuvers or in the MSE phase).
+    pub maneuver: f64,
+}
+
+/// The predicted mixture of a batch, on the CPU as flat arrays.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Prediction {
+    /// Samples in the batch.
+    pub batch: usize,
+    /// Modes per sample (24 with maneuvers, else 1).
+    pub modes: usize,
+    /// Future steps.
+    pub steps: usize,
+    /// Point dimensions (2 or 3).
+    pub dims: usize,
+    /// B x K x F x 3: mode means relative to the pose at t (anchor added; heading 0 for 2D).
+    pub mean: Vec<f32>,
+    /// B x K x F x dims: standard deviations.
+    pub sigma: Vec<f32>,
+    /// B x K x F: correlations.
+    pub rho: Vec<f32>,
+    /// B x K: mode probabilities, P(location) P(acceleration).
+    pub probability: Vec<f32>,
+    /// B x locations: location-head probabilities (empty without maneuvers).
+    pub location: Vec<f32>,
+    /// B x accelerations.
+    pub acceleration: Vec<f32>,
+}
+
+impl Prediction {
+    /// The mean of mode k of sample b at step s: (x, y, heading).
+    pub fn point(&self, b: usize, k: usize, s: usize) -> [f32; 3] {
+        let i = ((b * self.modes + k) * self.steps + s) * 3;
+        [self.mean[i], self.mean[i + 1], self.mean[i + 2]]
+    }
+
+    /// The mode probabilities of sample b.
+    pub fn probabilities(&self, b: usize) -> &[f32] {
+        &self.probability[b * self.modes..(b + 1) * self.modes]
+    }
+
+    /// The most probable mode: argmax location with argmax acceleration (3D-A-P).
+    pub fn map_mode(&self, b: usize, locations: usize) -> usize {
+        if self.location.is_empty() {
+            return 0;
+        }
+        let argmax = |v: &[f32]| {
+            v.iter()
+                .enumerate()
+                .max_by(|a, b| a.1.total_cmp(b.1))
+                .map_or(0, |(i, _)| i)
+        };
+        let accelerations = self.acceleration.len() / self.batch;
+        let l = argmax(&self.location[b * locations..(b + 1) * locations]);
+        let a = argmax(&self.acceleration[b * accelerations..(b + 1) * accelerations]);
+        a * locations + l
+    }
+
+    /// The mixture mean of sample b (3D-A-W): sum over k of P(k) mean_k, per step.
+    pub fn mixture_mean(&self, b: usize) -> Vec<[f32; 3]> {
+        let p = self.probabilities(b);
+        (0..self.steps)
+            .map(|s| {
+                let mut out = [0.0f32; 3];
+                for (k, &pk) in p.iter().enumerate() {
+                    let q = self.point(b, k, s);
+                    for d in 0..3 {
+                        out[d] += pk * q[d];
+                    }
+                }
+                out
+            })
+            .collect()
+    }
+}
+
+/// A predictor: network, configuration, anchors.
+pub struct Predictor {
+    /// The configuration.
+    pub config: PredictorConfig,
+    /// The anchors (3D-A only).
+    pub anchors: Option<Anchors>,
+    varmap: VarMap,
+    net: Net,
+    anchor_tensor: Option<Tensor>,
+    device: Device,
+}
+
+/// Overwrites every weight with seeded values of PyTorch's default initialisation
+/// (uniform in +-1/sqrt(fan in)); batch-norm parameters keep their identity values.
+fn seed_weights(varmap: &VarMap, seed: u64) -> candle_core::Result<()> {
+    let data = varmap
+        .data()
+        .lock()
+        .map_err(|_| candle_core::Error::Msg("variable map poisoned".into()))?;
+    let mut names: Vec<&String> = data.keys().collect();
+    names.sort();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    for name in names {
+        if name.contains(".bn.") {
+            continue;
+        }
+        let var = &data[name];
+        let dims = var.dims().to_vec();
+        let fan_in =
+            if name.contains("weight_ih") || name.contains("weight_hh") || name.contains("bias_") {
+                dims[0] / 4
+            } else if dims.len() == 2 {
+                dims[1]
+            } else {
+                let weight = name.trim_end_matches("bias").to_string() + "weight";
+                data.get(&weight).map_or(dims[0], |w| w.dims()[1])
+            };
+        let bound = 1.0 / (fan_in.max(1) as f64).sqrt();
+        let count: usize = dims.iter().product();
+        let values: Vec<f32> = (0..count)
+            .map(|_| ((rng.random::<f64>() * 2.0 - 1.0) * bound) as f32)
+            .collect();
+        var.set(&Tensor::from_vec(values, dims, var.device())?)?;
+    }
+    Ok(())
+}
+
+impl Predictor {
+    /// A fresh predictor with seeded weights.
+    pub fn new(config: PredictorConfig, anchors: Option<Anchors>) -> Result<Predictor, ModelError> {
+        let device = Device::Cpu;
+        let varmap = VarMap::new();
+        let vb = VarBuilder::from_varmap(&varmap, DType::F32, &device);
+        let net = Net::new(&config, vb, &varmap)?;
+        seed_weights(&varmap, config.training.seed)?;
+        Predictor::assemble(config, anchors, varmap, net, device)
+    }
+
+    fn assemble(
+        config: PredictorConfig,
+        anchors: Option<Anchors>,
+        varmap: VarMap,
+        net: Net,
+        device: Device,
+    ) -> Result<Predictor, ModelError> {
+        let m = &config.method;
+        let anchor_tensor = match (&anchors, config.variant.uses_anchors()) {
+            (Some(a), true) => {
+                a.check(m.num_locations, m.num_acceleration_classes, m.future_steps)?;
+                Some(Tensor::from_vec(
+                    a.flat(),
+                    (a.len(), m.future_steps, 3),
+                    &device,
+                )?)
+            }
+            (None, true) => return Err(ModelError::Missing("anchors for the 3d-a variant".into())),
+            _ => None,
+        };
+        Ok(Predictor {
+            config,
+            anchors,
+            varmap,
+            net,
+            anchor_tensor,
+            device,
+        })
+    }
+
+    /// Loads a model directory (config.json, model.safetensors, anchors.json for 3D-A).
+    pub fn load(dir: &Path) -> Result<Predictor, ModelError> {
+        let read = |name: &str| -> Result<String, ModelError> {
+            let path = dir.join(name);
+            std::fs::read_to_string(&path).map_err(|source| ModelError::Io { path, source })
+        };
+        let config: PredictorConfig =
+            serde_json::from_str(&read(CONFIG_FILE)?).map_err(|e| ModelError::Invalid {
+                path: dir.join(CONFIG_FILE),
+                message: e.to_string(),
+            })?;
+        let anchors = if config.variant.uses_anchors() {
+            let anchors: Anchors =
+                serde_json::from_str(&read(ANCHORS_FILE)?).map_err(|e| ModelError::Invalid {
+                    path: dir.join(ANCHORS_FILE),
+                    message: e.to_string(),
+                })?;
+            Some(anchors)
+        } else {
+            None
+        };
+        let device = Device::Cpu;
+        let mut varmap = VarMap::new();
+        let vb = VarBuilder::from_varmap(&varmap, DType::F32, &device);
+        let net = Net::new(&config, vb, &varmap)?;
+        let weights = dir.join(WEIGHTS_FILE);
+        if !weights.is_file() {
+            return Err(ModelError::Io {
+                path: weights,
+                source: std::io::Error::new(std::io::ErrorKind::NotFound, "no weights file"),
+            });
+        }
+        varmap.load(&weights).map_err(|e| ModelError::Invalid {
+            path: weights.clone(),
+            message: format!("weights do not match the configuration ({e})"),
+        })?;
+        Predictor::assemble(config, anchors, varmap, net, device)
+    }
+
+    /// Saves the weights, configuration and anchors into `dir`.
+    pub fn save(&self, dir: &Path) -> Result<(), ModelError> {
+        std::fs::create_dir_all(dir).map_err(|source| ModelError::Io {
+            path: dir.to_path_buf(),
+            source,
+        })?;
+        self.save_weights(&dir.join(WEIGHTS_FILE))?;
+        let write_json = |name: &str, text: String| -> Result<(), ModelError> {
+            let path = dir.join(name);
+            crate::round::write_atomically(&path, text.as_bytes()).map_err(|e| {
+                ModelError::Invalid {
+                    path,
+                    message: e.to_string(),
+                }
+            })
+        };
+        write_json(
+            CONFIG_FILE,
+            serde_json::to_string_pretty(&self.config).unwrap_or_default() + "\n",
+        )?;
+        if let Some(anchors) = &self.anchors {
+            write_json(
+                ANCHORS_FILE,
+                serde_json::to_string_pretty(anchors).unwrap_or_default() + "\n",
+            )?;
+        }
+        Ok(())
+    }
+
+    /// Saves only the weights (through a temporary file).
+    pub fn save_weights(&self, path: &Path) -> Result<(), ModelError> {
+        let tmp: PathBuf = crate::round::temporary_path(path);
+        self.varmap.save(&tmp)?;
+        std::fs::rename(&tmp, path).map_err(|source| ModelError::Io {
+            path: path.to_path_buf(),
+            source,
+        })
+    }
+
+    /// Loads weights saved by [`Predictor::save_weights`].
+    pub fn load_weights(&mut self, path: &Path) -> Result<(), ModelError> {
+        self.varmap.load(path).map_err(|e| ModelError::Invalid {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })
+    }
+
+    /// The trainable variables.
+    pub fn variables(&self) -> Vec<candle_core::Var> {
+        self.varmap.all_vars()
+    }
+
+    /// Number of parameters (running statistics excluded).
+    pub fn num_parameters(&self) -> usize {
+        let data = self.varmap.data().lock().map(|d| {
+            d.iter()
+                .filter(|(name, _)| !name.contains("running"))
+                .map(|(_, v)| v.elem_count())
+                .sum()
+        });
+        data.unwrap_or(0)
+    }
+
+    /// The device.
+    pub fn device(&self) -> &Device {
+        &self.device
+    }
+
+    /// The loss of a batch (teacher-forced on the true maneuvers).
+    pub fn loss(
+        &self,
+        batch: &Batch,
+        phase: Phase,
+        train: bool,
+    ) -> Result<(Tensor, LossParts), ModelError> {
+        let variant = self.config.variant;
+        let encoded = self.net.encode(batch, train)?;
+        let maneuvers = if variant.uses_maneuvers() {
+            Some(self.net.one_hot(&batch.location, &batch.acceleration)?)
+        } else {
+            None
+        };
+        let decoded = self.net.decode(&encoded.context, maneuvers.as_ref())?;
+        let d = variant.dims();
+        let mut target = batch.future.narrow(D::Minus1, 0, d)?;
+        if let Some(anchors) = &self.anchor_tensor {
+            let locations = self.config.method.num_locations as u32;
+            let k = ((&batch.acceleration * f64::from(locations))? + &batch.location)?;
+            target = (target - anchors.index_select(&k, 0)?)?;
+        }
+        let trajectory = match phase {
+            Phase::Mse => masked_mse(&decoded.mean, &target, &batch.future_mask)?,
+            Phase::Nll => masked_nll(
+                &target,
+                &decoded.mean,
+                &decoded.sigma,
+                &decoded.rho,
+                &batch.future_mask,
+            )?,
+        };
+        let mut parts = LossParts {
+            trajectory: f64::from(trajectory.to_scalar::<f32>()?),
+            maneuver: 0.0,
+        };
+        let total = match (
+            phase,
+            &encoded.location_logits,
+            &encoded.acceleration_logits,
+        ) {
+            (Phase::Nll, Some(l), Some(a)) => {
+                let maneuver =
+                    (cross_entropy(l, &batch.location)? + cross_entropy(a, &batch.acceleration)?)?;
+                parts.maneuver = f64::from(maneuver.to_scalar::<f32>()?);
+                (trajectory + maneuver)?
+            }
+            _ => trajectory,
+        };
+        Ok((total, parts))
+    }
+
+    /// Predicts every mode of every sample of a batch (evaluation mode).
+    pub fn predict(&self, batch: &Batch) -> Result<Prediction, ModelError> {
+        let variant = self.config.variant;
+        let encoded = self.net.encode(batch, false)?;
+        let b = encoded.context.dim(0)?;
+        let steps = self.config.method.future_steps;
+        let d = variant.dims();
+        let (modes, decoded, probability, location, acceleration) = if variant.uses_maneuvers() {
+            let k = self.config.num_modes();
+            let (mode_location, mode_acceleration) = self.net.mode_maneuvers(&self.device)?;
+            let one_hot = self.net.one_hot(&mode_location, &mode_acceleration)?;
+            // Every sample's context once per mode: (B*K, C), with the modes' one-hots.
+            let index: Vec<u32> = (0..b * k).map(|i| (i / k) as u32).collect();
+            let context = encoded
+                .context
+                .index_select(&Tensor::new(index, &self.device)?, 0)?;
+            let one_hot = one_hot.repeat((b, 1))?;
+            let decoded = self.net.decode(&context, Some(&one_hot))?;
+            let (Some(l), Some(a)) = (&encoded.location_logits, &encoded.acceleration_logits)
+            else {
+                return Err(ModelError::Missing("maneuver heads".into()));
+            };
+            let pl = softmax_last_dim(l)?;
+            let pa = softmax_last_dim(a)?;
+            // P(k) = P(acceleration) P(location), k = acceleration * locations + location.
+            let probability = pa
+                .unsqueeze(2)?
+                .broadcast_mul(&pl.unsqueeze(1)?)?
+                .reshape((b, k))?;
+            (
+                k,
+                decoded,
+                probability,
+                pl.flatten_all()?.to_vec1()?,
+                pa.flatten_all()?.to_vec1()?,
+            )
+        } else {
+            let decoded = self.net.decode(&encoded.context, None)?;
+            (
+                1,
+                decoded,
+                Tensor::ones((b, 1), DType::F32, &self.device)?,
+                Vec::new(),
+                Vec::new(),
+            )
+        };
+        let mut mean = decoded.mean.reshape((b, modes, steps, d))?;
+        if d == 2 {
+            mean = Tensor::cat(&[&mean, &mean.i((.., .., .., 0..1))?.zeros_like()?], 3)?;
+        }
+        if let Some(anchors) = &self.anchor_tensor {
+            mean = mean.broadcast_add(&anchors.unsqueeze(0)?)?;
+        }
+        Ok(Prediction {
+            batch: b,
+            modes,
+            steps,
+            dims: d,
+            mean: mean.flatten_all()?.to_vec1()?,
+            sigma: decoded.sigma.flatten_all()?.to_vec1()?,
+            rho: decoded.rho.flatten_all()?.to_vec1()?,
+            probability: probability.flatten_all()?.to_vec1()?,
+            location,
+            acceleration,
+        })
+    }
+}

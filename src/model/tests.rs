@@ -1,0 +1,147 @@
+//! Model tests on a short simulated recording: parameter count, a tiny training run whose
+//! loss falls, save/load giving identical predictions, the mixture of one mode.
+
+use super::*;
+use crate::config::MethodConfig;
+use crate::dataset::{Split, compute_anchors, make_batch, samples};
+use crate::site::Site;
+use crate::synth::{SynthConfig, simulate};
+
+fn small_set() -> crate::dataset::SampleSet {
+    let site = Site::neuweiler();
+    let config = SynthConfig {
+        duration_s: 120.0,
+        warm_up_s: 60.0,
+        seed: 3,
+        ..SynthConfig::default()
+    };
+    let recording = simulate(&site, &config).unwrap();
+    samples(&recording, &site, &MethodConfig::default())
+}
+
+fn predictor(variant: Variant, set: &crate::dataset::SampleSet) -> Predictor {
+    let config = PredictorConfig::new(variant);
+    let anchors = variant
+        .uses_anchors()
+        .then(|| compute_anchors(set, &set.indices(Split::Train), 8, 3, 20, 0.8).unwrap());
+    Predictor::new(config, anchors).unwrap()
+}
+
+#[test]
+fn the_3d_a_network_has_about_53k_parameters() {
+    let set = small_set();
+    let n = predictor(Variant::ThreeDA, &set).num_parameters();
+    assert!((50_000..56_000).contains(&n), "{n} parameters");
+}
+
+#[test]
+fn a_tiny_training_run_lowers_the_loss_and_save_load_predicts_the_same() {
+    let set = small_set();
+    let train: Vec<usize> = set.indices(Split::Train).into_iter().take(512).collect();
+    for variant in [Variant::ThreeDA, Variant::TwoD] {
+        let p = predictor(variant, &set);
+        let mut optimizer = <candle_nn::AdamW as candle_nn::Optimizer>::new(
+            p.variables(),
+            candle_nn::ParamsAdamW {
+                lr: 3e-3,
+                weight_decay: 0.0,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let probe = make_batch(&set, &train[..128], p.device()).unwrap();
+        let before = evaluate_loss(&p, &set, &train, Phase::Mse).unwrap().0;
+        for _ in 0..6 {
+            for chunk in train.chunks(64) {
+                let batch = make_batch(&set, chunk, p.device()).unwrap();
+                train_step(&p, &mut optimizer, &batch, Phase::Mse).unwrap();
+            }
+        }
+        let after = evaluate_loss(&p, &set, &train, Phase::Mse).unwrap().0;
+        assert!(
+            after < 0.85 * before,
+            "{variant:?}: loss {before} -> {after}"
+        );
+        let (nll, parts) = p.loss(&probe, Phase::Nll, false).unwrap();
+        assert!(nll.to_scalar::<f32>().unwrap().is_finite());
+        assert_eq!(parts.maneuver > 0.0, variant.uses_maneuvers());
+
+        let dir = tempfile::tempdir().unwrap();
+        p.save(dir.path()).unwrap();
+        let loaded = Predictor::load(dir.path()).unwrap();
+        assert_eq!(p.predict(&probe).unwrap(), loaded.predict(&probe).unwrap());
+    }
+}
+
+#[test]
+fn the_24_modes_have_probabilities_that_sum_to_one() {
+    let set = small_set();
+    let p = predictor(Variant::ThreeDA, &set);
+    let batch = make_batch(&set, &[0, 1, 2, 3], p.device()).unwrap();
+    let prediction = p.predict(&batch).unwrap();
+    assert_eq!(
+        (prediction.batch, prediction.modes, prediction.steps),
+        (4, 24, 25)
+    );
+    for b in 0..4 {
+        let sum: f32 = prediction.probabilities(b).iter().sum();
+        assert!((sum - 1.0).abs() < 1e-4, "{sum}");
+        assert!(prediction.map_mode(b, 8) < 24);
+    }
+}
+
+#[test]
+fn a_mixture_of_one_mode_equals_that_mode() {
+    let steps = 2;
+    let mut prediction = Prediction {
+        batch: 1,
+        modes: 3,
+        steps,
+        dims: 3,
+        mean: (0..3 * steps * 3).map(|v| v as f32).collect(),
+        sigma: vec![1.0; 3 * steps * 3],
+        rho: vec![0.0; 3 * steps],
+        probability: vec![0.0, 1.0, 0.0],
+        location: vec![],
+        acceleration: vec![],
+    };
+    let mixture = prediction.mixture_mean(0);
+    for (s, point) in mixture.iter().enumerate() {
+        assert_eq!(*point, prediction.point(0, 1, s));
+    }
+    prediction.probability = vec![0.5, 0.5, 0.0];
+    assert_eq!(
+        prediction.mixture_mean(0)[0][0],
+        0.5 * (prediction.point(0, 0, 0)[0] + prediction.point(0, 1, 0)[0])
+    );
+}
+
+#[test]
+fn a_model_directory_with_a_missing_or_mismatched_file_is_a_clear_error() {
+    let set = small_set();
+    let p = predictor(Variant::ThreeDA, &set);
+    let dir = tempfile::tempdir().unwrap();
+    p.save(dir.path()).unwrap();
+    std::fs::remove_file(dir.path().join(ANCHORS_FILE)).unwrap();
+    let err = Predictor::load(dir.path()).err().unwrap().to_string();
+    assert!(err.contains("anchors.json"), "{err}");
+    p.save(dir.path()).unwrap();
+    let mut config: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join(CONFIG_FILE)).unwrap())
+            .unwrap();
+    config["model"]["decoder_hidden"] = serde_json::json!(32);
+    std::fs::write(dir.path().join(CONFIG_FILE), config.to_string()).unwrap();
+    let err = Predictor::load(dir.path()).err().unwrap().to_string();
+    assert!(
+        err.contains("model.safetensors") && err.contains("do not match"),
+        "{err}"
+    );
+    p.save(dir.path()).unwrap();
+    let mut anchors: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join(ANCHORS_FILE)).unwrap())
+            .unwrap();
+    anchors["trajectories"].as_array_mut().unwrap().pop();
+    std::fs::write(dir.path().join(ANCHORS_FILE), anchors.to_string()).unwrap();
+    let err = Predictor::load(dir.path()).err().unwrap().to_string();
+    assert!(err.contains("anchors have the wrong shape"), "{err}");
+}

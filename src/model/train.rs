@@ -1,0 +1,258 @@
+//! Training (METHOD.md): Adam, gradient-norm clipping, a few epochs of masked MSE then masked
+//! NLL plus the maneuver cross-entropy, teacher-forced on the true maneuvers; the epoch with
+//! the best validation loss of the last phase is kept; a checkpoint after every epoch lets a
+//! run resume.
+
+use std::path::Path;
+use std::time::Instant;
+
+use candle_nn::{AdamW, Optimizer, ParamsAdamW};
+use rand::{SeedableRng, rngs::ChaCha8Rng, seq::SliceRandom};
+use serde::{Deserialize, Serialize};
+
+use super::ModelError;
+use super::predictor::{LossParts, Phase, Predictor};
+use crate::dataset::{SampleSet, Split, make_batch};
+
+/// File of the latest checkpoint's weights.
+pub const CHECKPOINT_WEIGHTS: &str = "checkpoint.safetensors";
+/// File of the latest checkpoint's state.
+pub const CHECKPOINT_STATE: &str = "checkpoint.json";
+
+/// What one epoch did.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpochReport {
+    /// Epoch number from 1.
+    pub epoch: usize,
+    /// Its loss.
+    pub phase: Phase,
+    /// Mean training loss.
+    pub train_loss: f64,
+    /// Mean validation loss.
+    pub validation_loss: f64,
+    /// Training samples per second.
+    pub samples_per_s: f64,
+}
+
+/// The state saved with a checkpoint.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainState {
+    /// Epochs done.
+    pub epochs: Vec<EpochReport>,
+    /// The kept epoch and its validation loss.
+    pub best: Option<(usize, f64)>,
+}
+
+/// Progress of a training run, reported by the library and shown by the CLI.
+pub trait TrainProgress {
+    /// A batch is done.
+    fn batch(
+        &mut self,
+        epoch: usize,
+        phase: Phase,
+        done: usize,
+        total: usize,
+        loss: f64,
+        samples_per_s: f64,
+    );
+    /// An epoch is done.
+    fn epoch(&mut self, report: &EpochReport, kept: bool);
+}
+
+/// A progress sink that ignores everything.
+pub struct Silent;
+
+impl TrainProgress for Silent {
+    fn batch(&mut self, _: usize, _: Phase, _: usize, _: usize, _: f64, _: f64) {}
+    fn epoch(&mut self, _: &EpochReport, _: bool) {}
+}
+
+/// The phase of epoch `e` (0-based).
+fn phase_of(predictor: &Predictor, e: usize) -> Phase {
+    if e < predictor.config.training.mse_epochs {
+        Phase::Mse
+    } else {
+        Phase::Nll
+    }
+}
+
+/// Mean loss over `indices` in evaluation mode.
+pub fn evaluate_loss(
+    predictor: &Predictor,
+    set: &SampleSet,
+    indices: &[usize],
+    phase: Phase,
+) -> Result<(f64, LossParts), ModelError> {
+    let batch_size = predictor.config.training.batch_size.max(1);
+    let (mut total, mut parts, mut count) = (0.0, LossParts::default(), 0usize);
+    for chunk in indices.chunks(batch_size) {
+        let batch = make_batch(set, chunk, predictor.device())?;
+        let (loss, p) = predictor.loss(&batch, phase, false)?;
+        let n = chunk.len() as f64;
+        total += f64::from(loss.to_scalar::<f32>()?) * n;
+        parts.trajectory += p.trajectory * n;
+        parts.maneuver += p.maneuver * n;
+        count += chunk.len();
+    }
+    let n = count.max(1) as f64;
+    Ok((
+        total / n,
+        LossParts {
+            trajectory: parts.trajectory / n,
+            maneuver: parts.maneuver / n,
+        },
+    ))
+}
+
+/// One optimisation step on a batch; returns the loss.
+pub fn train_step(
+    predictor: &Predictor,
+    optimizer: &mut AdamW,
+    batch: &crate::dataset::Batch,
+    phase: Phase,
+) -> Result<f64, ModelError> {
+    let (loss, _) = predictor.loss(batch, phase, true)?;
+    let mut grads = loss.backward()?;
+    // Clip the global gradient norm.
+    let variables = predictor.variables();
+    let mut norm_sq = 0.0f64;
+    for var in &variables {
+        if let Some(g) = grads.get(var.as_tensor()) {
+            norm_sq += f64::from(g.sqr()?.sum_all()?.to_scalar::<f32>()?);
+        }
+    }
+    let clip = predictor.config.training.clip_norm;
+    let norm = norm_sq.sqrt();
+    if norm > clip && norm.is_finite() {
+        let scale = clip / norm;
+        for var in &variables {
+            if let Some(g) = grads.get(var.as_tensor()) {
+                let scaled = (g * scale)?;
+                grads.insert(var.as_tensor(), scaled);
+            }
+        }
+    }
+    optimizer.step(&grads)?;
+    Ok(f64::from(loss.to_scalar::<f32>()?))
+}
+
+/// Trains `predictor` on the train split of `set`, validating on its validation split, and
+/// writes the kept weights and checkpoints into `dir`.
+pub fn train(
+    predictor: &mut Predictor,
+    set: &SampleSet,
+    dir: &Path,
+    resume: bool,
+    progress: &mut dyn TrainProgress,
+) -> Result<TrainState, ModelError> {
+    let train_indices = set.indices(Split::Train);
+    let validation = set.indices(Split::Validation);
+    if train_indices.is_empty() || validation.is_empty() {
+        return Err(ModelError::NoSamples(format!(
+            "{} training and {} validation samples: need both (more or longer recordings)",
+            train_indices.len(),
+            validation.len()
+        )));
+    }
+    std::fs::create_dir_all(dir).map_err(|source| ModelError::Io {
+        path: dir.to_path_buf(),
+        source,
+    })?;
+    let cfg = predictor.config.training.clone();
+    let mut state = TrainState {
+        epochs: Vec::new(),
+        best: None,
+    };
+    if resume && dir.join(CHECKPOINT_STATE).is_file() {
+        let text = std::fs::read_to_string(dir.join(CHECKPOINT_STATE)).map_err(|source| {
+            ModelError::Io {
+                path: dir.join(CHECKPOINT_STATE),
+                source,
+            }
+        })?;
+        state = serde_json::from_str(&text).map_err(|e| ModelError::Invalid {
+            path: dir.join(CHECKPOINT_STATE),
+            message: e.to_string(),
+        })?;
+        predictor.load_weights(&dir.join(CHECKPOINT_WEIGHTS))?;
+    }
+    let mut optimizer = AdamW::new(
+        predictor.variables(),
+        ParamsAdamW {
+            lr: cfg.learning_rate,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+            weight_decay: 0.0,
+        },
+    )?;
+    let total_epochs = cfg.mse_epochs + cfg.nll_epochs;
+    let final_phase = if cfg.nll_epochs > 0 {
+        Phase::Nll
+    } else {
+        Phase::Mse
+    };
+    let weights = dir.join(super::predictor::WEIGHTS_FILE);
+    for e in state.epochs.len()..total_epochs {
+        let phase = phase_of(predictor, e);
+        let mut order = train_indices.clone();
+        order.shuffle(&mut ChaCha8Rng::seed_from_u64(
+            cfg.seed.wrapping_add(e as u64),
+        ));
+        if cfg.max_samples_per_epoch > 0 {
+            order.truncate(cfg.max_samples_per_epoch);
+        }
+        let started = Instant::now();
+        let (mut sum, mut seen) = (0.0, 0usize);
+        let batches = order.len().div_ceil(cfg.batch_size.max(1));
+        for (i, chunk) in order.chunks(cfg.batch_size.max(1)).enumerate() {
+            let batch = make_batch(set, chunk, predictor.device())?;
+            let loss = train_step(predictor, &mut optimizer, &batch, phase)?;
+            if !loss.is_finite() {
+                return Err(ModelError::Diverged {
+                    epoch: e + 1,
+                    batch: i + 1,
+                });
+            }
+            sum += loss * chunk.len() as f64;
+            seen += chunk.len();
+            progress.batch(
+                e + 1,
+                phase,
+                i + 1,
+                batches,
+                sum / seen as f64,
+                seen as f64 / started.elapsed().as_secs_f64(),
+            );
+        }
+        let samples_per_s = seen as f64 / started.elapsed().as_secs_f64();
+        let (validation_loss, _) = evaluate_loss(predictor, set, &validation, phase)?;
+        let report = EpochReport {
+            epoch: e + 1,
+            phase,
+            train_loss: sum / seen.max(1) as f64,
+            validation_loss,
+            samples_per_s,
+        };
+        let kept =
+            phase == final_phase && state.best.is_none_or(|(_, best)| validation_loss < best);
+        if kept {
+            state.best = Some((e + 1, validation_loss));
+            predictor.save_weights(&weights)?;
+        }
+        state.epochs.push(report.clone());
+        predictor.save_weights(&dir.join(CHECKPOINT_WEIGHTS))?;
+        let text = serde_json::to_string_pretty(&state).unwrap_or_default();
+        crate::round::write_atomically(&dir.join(CHECKPOINT_STATE), text.as_bytes()).map_err(
+            |e| ModelError::Invalid {
+                path: dir.join(CHECKPOINT_STATE),
+                message: e.to_string(),
+            },
+        )?;
+        progress.epoch(&report, kept);
+    }
+    if weights.is_file() {
+        predictor.load_weights(&weights)?;
+    }
+    Ok(state)
+}

@@ -1,0 +1,122 @@
+//! `roundview anchors`, `train`, `eval` on a short simulated dataset.
+
+use crate::util::{run_err, run_ok, short_dataset};
+
+#[test]
+fn anchors_train_and_eval_run_end_to_end() {
+    let data = short_dataset().to_str().unwrap().to_string();
+    let dir = tempfile::tempdir().unwrap();
+    let anchors = dir.path().join("anchors.json");
+    let png = dir.path().join("anchors.png");
+    let stdout = run_ok(&[
+        "anchors",
+        "--data",
+        &data,
+        "--out",
+        anchors.to_str().unwrap(),
+        "--png",
+        png.to_str().unwrap(),
+    ]);
+    assert!(stdout.starts_with("24 anchors from"), "{stdout}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&anchors).unwrap()).unwrap();
+    assert_eq!(json["trajectories"].as_array().unwrap().len(), 24);
+    assert!(std::fs::read(&png).unwrap().starts_with(b"\x89PNG"));
+
+    let model = dir.path().join("3d-a");
+    let stdout = run_ok(&[
+        "train",
+        "--data",
+        &data,
+        "--variant",
+        "3d-a",
+        "--mse-epochs",
+        "1",
+        "--nll-epochs",
+        "1",
+        "--max-samples-per-epoch",
+        "384",
+        "--out",
+        model.to_str().unwrap(),
+    ]);
+    assert!(stdout.contains("trained 3D-A"), "{stdout}");
+    for file in [
+        "model.safetensors",
+        "config.json",
+        "anchors.json",
+        "metrics.json",
+        "command.txt",
+        "checkpoint.json",
+    ] {
+        assert!(model.join(file).is_file(), "{file} missing");
+    }
+    let command = std::fs::read_to_string(model.join("command.txt")).unwrap();
+    assert!(
+        command.contains("train") && command.contains("3d-a"),
+        "{command}"
+    );
+    let figures = dir.path().join("eval.json");
+    let stdout = run_ok(&[
+        "eval",
+        "--data",
+        &data,
+        "--models",
+        model.to_str().unwrap(),
+        "--json",
+        figures.to_str().unwrap(),
+    ]);
+    for row in [
+        "3D-A-P",
+        "3D-A-W",
+        "CV",
+        "CTRV",
+        "paper convention",
+        "exactly 1, 2, 3, 4 s",
+        "minFDE",
+    ] {
+        assert!(stdout.contains(row), "missing {row}:\n{stdout}");
+    }
+    let rows: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&figures).unwrap()).unwrap();
+    assert_eq!(rows.as_array().unwrap().len(), 4);
+    assert!(rows[1]["rmse_m"][3].as_f64().unwrap() > 0.0);
+}
+
+#[test]
+fn eval_with_a_missing_model_is_a_clear_error() {
+    let data = short_dataset().to_str().unwrap().to_string();
+    let stderr = run_err(&["eval", "--data", &data, "--models", "/no/such/model"]);
+    assert!(
+        stderr.contains("/no/such/model") && stderr.contains("config.json"),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn training_without_usable_samples_is_a_clear_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("tiny");
+    // No vehicle flow: only pedestrians and bicycles, which the method leaves out.
+    run_ok(&[
+        "synth",
+        "--minutes",
+        "0.5",
+        "--flow-scale",
+        "0",
+        "--out",
+        data.to_str().unwrap(),
+    ]);
+    let stderr = run_err(&[
+        "train",
+        "--data",
+        data.to_str().unwrap(),
+        "--variant",
+        "3d",
+        "--out",
+        dir.path().join("m").to_str().unwrap(),
+    ]);
+    assert!(
+        stderr.contains("no usable samples") || stderr.contains("no training sample"),
+        "{stderr}"
+    );
+}
