@@ -12,7 +12,8 @@ use candle_nn::{Init, VarBuilder, ops::sigmoid};
 pub struct Lstm {
     weight_ih_t: Tensor,
     weight_hh_t: Tensor,
-    bias: Tensor,
+    bias_ih: Tensor,
+    bias_hh: Tensor,
     hidden: usize,
 }
 
@@ -31,7 +32,8 @@ impl Lstm {
         Ok(Lstm {
             weight_ih_t: weight_ih.t()?,
             weight_hh_t: weight_hh.t()?,
-            bias: (bias_ih + bias_hh)?,
+            bias_ih,
+            bias_hh,
             hidden,
         })
     }
@@ -43,7 +45,9 @@ impl Lstm {
 
     /// The input projection of inputs (M, input) -> (M, 4 hidden), bias included.
     pub fn project(&self, x: &Tensor) -> Result<Tensor> {
-        x.matmul(&self.weight_ih_t)?.broadcast_add(&self.bias)
+        // The biases are added here, not summed once at construction: the variables change
+        // in place while training and when weights are loaded.
+        x.matmul(&self.weight_ih_t)?.broadcast_add(&(&self.bias_ih + &self.bias_hh)?)
     }
 
     fn step(
