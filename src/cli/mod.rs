@@ -4,10 +4,12 @@
 
 mod anchors;
 mod convert;
+mod demo;
 mod eval;
 mod export;
 mod info;
 mod inspect;
+mod replay;
 mod synth;
 mod train;
 
@@ -35,6 +37,11 @@ pub struct Cli {
 /// The subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// The main job on the embedded default: convert the embedded recording, replay it through
+    /// the shipped model into a Rerun recording, print the RMSE table.
+    Demo(demo::DemoArgs),
+    /// Replay an MCAP recording through a trained predictor into a Rerun recording (.rrd).
+    Replay(replay::ReplayArgs),
     /// Simulate traffic at a roundabout and write a recording in the RounD format.
     Synth(synth::SynthArgs),
     /// Summarise recordings: classes, speeds, acceleration classes, zones, routes.
@@ -78,6 +85,8 @@ fn is_broken_pipe(error: &anyhow::Error) -> bool {
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     let progress = !cli.quiet;
     match cli.command {
+        Command::Demo(args) => demo::run(args, progress),
+        Command::Replay(args) => replay::run(args, progress),
         Command::Synth(args) => synth::run(args, progress),
         Command::Inspect(args) => inspect::run(args),
         Command::Convert(args) => convert::run(args, progress),

@@ -47,7 +47,8 @@ impl Lstm {
     pub fn project(&self, x: &Tensor) -> Result<Tensor> {
         // The biases are added here, not summed once at construction: the variables change
         // in place while training and when weights are loaded.
-        x.matmul(&self.weight_ih_t)?.broadcast_add(&(&self.bias_ih + &self.bias_hh)?)
+        x.matmul(&self.weight_ih_t)?
+            .broadcast_add(&(&self.bias_ih + &self.bias_hh)?)
     }
 
     fn step(

@@ -5,5 +5,6 @@ mod bag;
 mod clients;
 mod inspect;
 mod model;
+mod replay;
 mod synth;
 mod util;

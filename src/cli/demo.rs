@@ -1,0 +1,57 @@
+//! `roundview demo`: the embedded recording, converted to MCAP, replayed through the shipped
+//! model into a Rerun recording.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::Args;
+
+use crate::bag::{Bag, write_mcap};
+use crate::model::Predictor;
+use crate::replay::ReplayOptions;
+use crate::round::{read_recording, resolve_recordings};
+
+/// Arguments of `roundview demo`.
+#[derive(Debug, Args)]
+pub struct DemoArgs {
+    /// Output folder for demo.mcap, demo.rrd and demo.json.
+    #[arg(long, short, default_value = "out/demo")]
+    pub out: PathBuf,
+    /// A model directory (default: the shipped 3D-A model).
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+}
+
+/// Runs `roundview demo`.
+pub fn run(args: DemoArgs, progress: bool) -> anyhow::Result<()> {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let input = root.join("recordings/neuweiler-synth");
+    let model = args
+        .model
+        .clone()
+        .unwrap_or_else(super::replay::default_model);
+    let predictor = Predictor::load(&model)
+        .with_context(|| format!("failed to load the model {}", model.display()))?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("failed to create {}", args.out.display()))?;
+    let files =
+        resolve_recordings(&input, None).context("failed to find the embedded recording")?;
+    let recording = read_recording(&files[0]).context("failed to read the embedded recording")?;
+    let mcap = args.out.join("demo.mcap");
+    write_mcap(
+        &recording,
+        &crate::site::Site::neuweiler(),
+        &mcap,
+        &mut |_, _| {},
+    )
+    .context("failed to convert it to MCAP")?;
+    let bag = Bag::open(&mcap).context("failed to open the converted MCAP")?;
+    super::replay::run_replay(
+        &bag,
+        &predictor,
+        &ReplayOptions::default(),
+        &args.out.join("demo.rrd"),
+        progress,
+    )?;
+    Ok(())
+}

@@ -1,0 +1,293 @@
+//! Rerun recordings (rerun 0.36): the entity layout, the static site, the road users, the
+//! predictions with their GMM ellipses, the metrics and the blueprint.
+//!
+//! The 2-D view is y-down: metric positions are logged as (x, -y) and the background image is
+//! scaled so that one pixel is orthoPxToMeter * 10 m. Timelines are `frame` (sequence) and
+//! `time` (duration); the wall-clock `log_time` is off and the start time fixed, so the same
+//! input writes the same file. Road users, histories and predictions are batched: a few
+//! entities hold every agent as instances.
+
+use std::path::Path;
+
+use rerun::{
+    AnnotationContext, EncodedImage, LineStrips2D, RecordingStream, Scalars, TextDocument,
+    Transform3D,
+    blueprint::{
+        BarChartView, Blueprint, Horizontal, Spatial2DView, TextDocumentView, TimeSeriesView,
+        Vertical,
+    },
+};
+
+use crate::site::Site;
+use crate::style::{Rgb, class_color, location_color};
+
+/// Entity of the background image.
+pub const BACKGROUND: &str = "world/background";
+/// Entity of the zone outlines.
+pub const ZONES: &str = "world/zones";
+/// Entity of the road users' boxes.
+pub const AGENTS: &str = "world/agents";
+/// Entity of the 2 s histories.
+pub const HISTORY: &str = "world/history";
+/// Entity of the true futures (dimmed).
+pub const TRUTH: &str = "world/truth";
+/// Entity of the mixture means.
+pub const MIXTURE: &str = "world/prediction/mean";
+/// Entity of the most probable modes.
+pub const MODES: &str = "world/prediction/modes";
+/// Entity of the anchors the drawn modes came from.
+pub const ANCHORS: &str = "world/prediction/anchors";
+/// Entity of the GMM ellipses.
+pub const ELLIPSES: &str = "world/prediction/ellipses";
+/// Entity of the baseline's prediction.
+pub const BASELINE: &str = "world/prediction/baseline";
+/// Root of the metric series.
+pub const METRICS: &str = "metrics";
+/// Entity of the maneuver probabilities of the focused vehicle.
+pub const MANEUVERS: &str = "maneuvers";
+/// Entity of the report.
+pub const REPORT: &str = "report";
+
+/// Errors of writing a Rerun recording.
+#[derive(Debug, thiserror::Error)]
+pub enum VizError {
+    /// The Rerun SDK failed.
+    #[error("rerun: {0}")]
+    Rerun(String),
+}
+
+fn rerun_error(e: impl std::fmt::Display) -> VizError {
+    VizError::Rerun(e.to_string())
+}
+
+/// A point of the site frame in the y-down 2-D view.
+pub fn view_point(x_m: f64, y_m: f64) -> [f32; 2] {
+    [x_m as f32, -y_m as f32]
+}
+
+fn rgba(rgb: Rgb, alpha: u8) -> rerun::Color {
+    rerun::Color::from_unmultiplied_rgba(rgb[0], rgb[1], rgb[2], alpha)
+}
+
+/// Opens a recording stream that writes `path`, deterministic for the same `recording_id`.
+pub fn create(path: &Path, recording_id: &str) -> Result<RecordingStream, VizError> {
+    // Chunks flush by size only, never by wall-clock time, so chunking is deterministic.
+    let batcher = rerun::log::ChunkBatcherConfig {
+        flush_tick: std::time::Duration::MAX,
+        ..rerun::log::ChunkBatcherConfig::DEFAULT
+    };
+    let rec = rerun::RecordingStreamBuilder::new("roundview")
+        .batcher_config(batcher)
+        .recording_id(recording_id)
+        .recording_name(recording_id)
+        .recording_started(rerun::components::Timestamp::from(0i64))
+        .save(path)
+        .map_err(rerun_error)?;
+    rec.set_log_time_enabled(false);
+    Ok(rec)
+}
+
+/// Sets the `frame` and `time` timelines.
+pub fn set_frame(rec: &RecordingStream, frame: u32, frame_rate_hz: f64) {
+    rec.set_time_sequence("frame", i64::from(frame));
+    rec.set_duration_secs("time", f64::from(frame) / frame_rate_hz);
+}
+
+/// Logs the static site: the background at its metric scale, the zones coloured by location
+/// class (an annotation context names the classes) with their ids as labels.
+pub fn log_site(rec: &RecordingStream, site: &Site, background_png: &[u8]) -> Result<(), VizError> {
+    let scale = site.image.meters_per_px() as f32;
+    rec.log_static(
+        BACKGROUND,
+        &[
+            &Transform3D::from_scale([scale, scale, 1.0]) as &dyn rerun::AsComponents,
+            &EncodedImage::from_file_contents(background_png.to_vec()).with_draw_order(-10.0),
+        ],
+    )
+    .map_err(rerun_error)?;
+    let rgba32 =
+        |rgb: Rgb| rerun::datatypes::Rgba32::from_unmultiplied_rgba(rgb[0], rgb[1], rgb[2], 255);
+    let classes: Vec<(u16, String, rerun::datatypes::Rgba32)> = (1..=8u8)
+        .map(|c| {
+            (
+                u16::from(c),
+                format!("location {c}"),
+                rgba32(location_color(Some(c))),
+            )
+        })
+        .chain(std::iter::once((
+            0,
+            "other".to_string(),
+            rgba32(location_color(None)),
+        )))
+        .collect();
+    rec.log_static(
+        ZONES,
+        &AnnotationContext::new(
+            classes
+                .iter()
+                .map(|(id, label, color)| (*id, label.as_str(), *color)),
+        ),
+    )
+    .map_err(rerun_error)?;
+    let strips: Vec<Vec<[f32; 2]>> = site
+        .zones
+        .iter()
+        .map(|z| {
+            z.polygon
+                .exterior()
+                .points()
+                .map(|p| view_point(p.x(), p.y()))
+                .collect()
+        })
+        .collect();
+    let class_ids: Vec<u16> = site
+        .zones
+        .iter()
+        .map(|z| u16::from(site.location_class(z.id).unwrap_or(0)))
+        .collect();
+    let labels: Vec<String> = site.zones.iter().map(|z| z.id.to_string()).collect();
+    rec.log_static(
+        ZONES,
+        &LineStrips2D::new(strips)
+            .with_class_ids(class_ids)
+            .with_labels(labels)
+            .with_radii([0.12])
+            .with_draw_order(-5.0),
+    )
+    .map_err(rerun_error)
+}
+
+/// One road user at one frame.
+#[derive(Debug, Clone)]
+pub struct AgentBox {
+    /// Track id.
+    pub track_id: u32,
+    /// Class.
+    pub class: crate::round::AgentClass,
+    /// Centre in the site frame (m).
+    pub center_m: [f64; 2],
+    /// Heading (deg).
+    pub heading_deg: f64,
+    /// Length and width (m).
+    pub size_m: [f64; 2],
+}
+
+/// Logs every road user of a frame as an oriented box outline with its class colour and id.
+pub fn log_agents(rec: &RecordingStream, agents: &[AgentBox]) -> Result<(), VizError> {
+    let strips: Vec<Vec<[f32; 2]>> = agents
+        .iter()
+        .map(|a| {
+            let (s, c) = a.heading_deg.to_radians().sin_cos();
+            let (hl, hw) = (a.size_m[0] / 2.0, a.size_m[1] / 2.0);
+            [(hl, hw), (hl, -hw), (-hl, -hw), (-hl, hw), (hl, hw)]
+                .iter()
+                .map(|(u, v)| {
+                    view_point(a.center_m[0] + u * c - v * s, a.center_m[1] + u * s + v * c)
+                })
+                .collect()
+        })
+        .collect();
+    let colors: Vec<rerun::Color> = agents
+        .iter()
+        .map(|a| rgba(class_color(a.class), 255))
+        .collect();
+    let labels: Vec<String> = agents.iter().map(|a| a.track_id.to_string()).collect();
+    rec.log(
+        AGENTS,
+        &LineStrips2D::new(strips)
+            .with_colors(colors)
+            .with_labels(labels)
+            .with_radii([0.18])
+            .with_draw_order(5.0),
+    )
+    .map_err(rerun_error)
+}
+
+/// Logs polylines (site frame) under `entity` with one colour and width.
+pub fn log_paths(
+    rec: &RecordingStream,
+    entity: &str,
+    paths: &[Vec<[f64; 2]>],
+    colors: &[rerun::Color],
+    radius_m: f32,
+    labels: Option<Vec<String>>,
+) -> Result<(), VizError> {
+    let strips: Vec<Vec<[f32; 2]>> = paths
+        .iter()
+        .map(|p| p.iter().map(|q| view_point(q[0], q[1])).collect())
+        .collect();
+    let mut archetype = LineStrips2D::new(strips)
+        .with_colors(colors.to_vec())
+        .with_radii([radius_m])
+        .with_draw_order(3.0);
+    if let Some(labels) = labels {
+        archetype = archetype.with_labels(labels);
+    }
+    rec.log(entity, &archetype).map_err(rerun_error)
+}
+
+/// A colour with an alpha.
+pub fn color(rgb: Rgb, alpha: u8) -> rerun::Color {
+    rgba(rgb, alpha)
+}
+
+/// The outline of the 2-D Gaussian (covariance [[a, b], [b, c]] in m^2) at `sigmas`
+/// standard deviations around `center`, as a closed polyline of 32 points.
+pub fn ellipse(center: [f64; 2], a: f64, b: f64, c: f64, sigmas: f64) -> Vec<[f64; 2]> {
+    // Eigen-decomposition of the symmetric 2x2 covariance.
+    let mean = (a + c) / 2.0;
+    let diff = ((a - c) / 2.0).hypot(b);
+    let (l1, l2) = ((mean + diff).max(1e-9), (mean - diff).max(1e-9));
+    let angle = 0.5 * (2.0 * b).atan2(a - c);
+    let (s, co) = angle.sin_cos();
+    let (r1, r2) = (sigmas * l1.sqrt(), sigmas * l2.sqrt());
+    (0..=32)
+        .map(|k| {
+            let t = k as f64 / 32.0 * std::f64::consts::TAU;
+            let (u, v) = (r1 * t.cos(), r2 * t.sin());
+            [center[0] + u * co - v * s, center[1] + u * s + v * co]
+        })
+        .collect()
+}
+
+/// Logs one scalar series value.
+pub fn log_scalar(rec: &RecordingStream, entity: &str, value: f64) -> Result<(), VizError> {
+    rec.log(entity, &Scalars::single(value))
+        .map_err(rerun_error)
+}
+
+/// Logs the maneuver probabilities (24, k = acceleration * 8 + location) of the focused
+/// vehicle.
+pub fn log_maneuvers(rec: &RecordingStream, probabilities: &[f32]) -> Result<(), VizError> {
+    rec.log(MANEUVERS, &rerun::BarChart::new(probabilities.to_vec()))
+        .map_err(rerun_error)
+}
+
+/// Logs a markdown document (static).
+pub fn log_report(rec: &RecordingStream, entity: &str, markdown: &str) -> Result<(), VizError> {
+    rec.log_static(entity, &TextDocument::from_markdown(markdown))
+        .map_err(rerun_error)
+}
+
+/// Sends the layout: the top view large, the RMSE plots and the maneuver probabilities beside
+/// it, the report below them.
+pub fn send_blueprint(rec: &RecordingStream) -> Result<(), VizError> {
+    let top = Spatial2DView::new("Roundabout").with_origin("/world");
+    let rmse = TimeSeriesView::new("RMSE per horizon (m)").with_origin(format!("/{METRICS}"));
+    let maneuvers = BarChartView::new("Maneuver probabilities (k = acc * 8 + location)")
+        .with_origin(format!("/{MANEUVERS}"));
+    let report = TextDocumentView::new("Report").with_origin(format!("/{REPORT}"));
+    let side = Vertical::new([rmse.into(), maneuvers.into(), report.into()])
+        .with_row_shares([0.4, 0.25, 0.35]);
+    let root = Horizontal::new([top.into(), side.into()]).with_column_shares([0.68, 0.32]);
+    Blueprint::new(root)
+        .send(
+            rec,
+            rerun::blueprint::BlueprintActivation {
+                make_active: true,
+                make_default: true,
+            },
+        )
+        .map_err(rerun_error)
+}

@@ -1,0 +1,220 @@
+//! `roundview replay` and `demo`: the Rerun recording, its figures, real clients reading it.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::OnceLock;
+
+use serde_json::Value;
+
+use crate::clients::{python, script};
+use crate::util::{run_err, run_ok, short_dataset};
+
+/// A quickly trained 3D-A model and the short recording as MCAP, made once.
+fn fixtures() -> &'static (PathBuf, PathBuf, tempfile::TempDir) {
+    static CELL: OnceLock<(PathBuf, PathBuf, tempfile::TempDir)> = OnceLock::new();
+    CELL.get_or_init(|| {
+        let dir = tempfile::tempdir().unwrap();
+        let data = short_dataset().to_str().unwrap().to_string();
+        let model = dir.path().join("model");
+        run_ok(&[
+            "train",
+            "--data",
+            &data,
+            "--variant",
+            "3d-a",
+            "--mse-epochs",
+            "1",
+            "--nll-epochs",
+            "1",
+            "--max-samples-per-epoch",
+            "256",
+            "--out",
+            model.to_str().unwrap(),
+        ]);
+        let mcap = dir.path().join("02.mcap");
+        run_ok(&["convert", &data, "-o", mcap.to_str().unwrap()]);
+        (model, mcap, dir)
+    })
+}
+
+fn replay(out: &Path, extra: &[&str]) -> String {
+    let (model, mcap, _) = fixtures();
+    let mut args = vec![
+        "replay",
+        mcap.to_str().unwrap(),
+        "--model",
+        model.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    run_ok(&args)
+}
+
+#[test]
+fn replay_writes_a_recording_and_its_figures() {
+    let dir = tempfile::tempdir().unwrap();
+    let rrd = dir.path().join("r.rrd");
+    let stdout = replay(&rrd, &["--from-s", "20", "--to-s", "50"]);
+    assert!(
+        stdout.contains("replayed recording 02, frames 500..=1250"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("3D-A-W")
+            && stdout.contains("CV")
+            && stdout.contains("open it with: rerun"),
+        "{stdout}"
+    );
+    assert!(rrd.is_file());
+    let figures: Value =
+        serde_json::from_str(&std::fs::read_to_string(rrd.with_extension("json")).unwrap())
+            .unwrap();
+    assert!(figures["predictions"].as_u64().unwrap() > 100);
+    let names: Vec<&str> = figures["figures"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| f["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["3D-A-P", "3D-A-W", "CV"]);
+
+    let Some(python) = python() else { return };
+    let rerun = python.parent().unwrap().join("rerun");
+    let verify = Command::new(&rerun)
+        .args(["rrd", "verify"])
+        .arg(&rrd)
+        .output()
+        .unwrap();
+    let report = String::from_utf8_lossy(&verify.stdout).to_string()
+        + &String::from_utf8_lossy(&verify.stderr);
+    assert!(
+        verify.status.success() && report.contains("verified without error"),
+        "{report}"
+    );
+    let output = Command::new(&python)
+        .arg(script("rrd_read.py"))
+        .arg(&rrd)
+        .output()
+        .unwrap();
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let seen: Value = serde_json::from_slice(&output.stdout).unwrap();
+    for (k, figure) in figures["figures"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .enumerate()
+        .skip(1)
+    {
+        let name = figure["name"].as_str().unwrap();
+        for h in 0..4 {
+            let expected = figure["rmse_m"][h].as_f64().unwrap();
+            let key = format!("/metrics/rmse/{name}/running/{}s", h + 1);
+            let got = seen["last"][&key]
+                .as_f64()
+                .unwrap_or_else(|| panic!("no series {key} ({k})"));
+            assert!(
+                (got - expected).abs() < 1e-9,
+                "{key}: {got} in the .rrd, {expected} in the JSON"
+            );
+        }
+    }
+    let entities = &seen["entities"];
+    for entity in [
+        "/world/background",
+        "/world/zones",
+        "/world/agents",
+        "/world/history",
+        "/world/truth",
+        "/world/prediction/mean",
+        "/world/prediction/modes",
+        "/world/prediction/anchors",
+        "/world/prediction/ellipses",
+        "/report",
+        "/maneuvers",
+    ] {
+        assert!(entities[entity].as_u64().unwrap_or(0) > 0, "no {entity}");
+    }
+    // One row of agents per frame of the range.
+    assert_eq!(entities["/world/agents"], 751);
+}
+
+#[test]
+fn the_same_input_gives_recordings_that_rerun_finds_equal() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("a.rrd"), dir.path().join("b.rrd"));
+    replay(&a, &["--to-s", "12"]);
+    replay(&b, &["--to-s", "12"]);
+    let Some(python) = python() else { return };
+    let rerun = python.parent().unwrap().join("rerun");
+    let compare = Command::new(&rerun)
+        .args(["rrd", "compare", "--unordered"])
+        .arg(&a)
+        .arg(&b)
+        .output()
+        .unwrap();
+    assert!(
+        compare.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&compare.stdout),
+        String::from_utf8_lossy(&compare.stderr)
+    );
+}
+
+#[test]
+fn bad_replay_inputs_are_clear_errors_without_partial_output() {
+    let (model, mcap, _) = fixtures();
+    let dir = tempfile::tempdir().unwrap();
+    let rrd = dir.path().join("x.rrd");
+    let stderr = run_err(&[
+        "replay",
+        mcap.to_str().unwrap(),
+        "--model",
+        "/no/model",
+        "-o",
+        rrd.to_str().unwrap(),
+    ]);
+    assert!(stderr.contains("/no/model"), "{stderr}");
+    let stderr = run_err(&[
+        "replay",
+        mcap.to_str().unwrap(),
+        "--model",
+        model.to_str().unwrap(),
+        "-o",
+        rrd.to_str().unwrap(),
+        "--from-frame",
+        "999999",
+    ]);
+    assert!(stderr.contains("no frames in 999999"), "{stderr}");
+    let stderr = run_err(&[
+        "replay",
+        mcap.to_str().unwrap(),
+        "--model",
+        model.to_str().unwrap(),
+        "-o",
+        rrd.to_str().unwrap(),
+        "--rate",
+        "3",
+    ]);
+    assert!(stderr.contains("multiple of 4"), "{stderr}");
+    let not_ours = dir.path().join("other.mcap");
+    std::fs::write(&not_ours, b"not an mcap").unwrap();
+    let stderr = run_err(&[
+        "replay",
+        not_ours.to_str().unwrap(),
+        "--model",
+        model.to_str().unwrap(),
+        "-o",
+        rrd.to_str().unwrap(),
+    ]);
+    assert!(stderr.contains("other.mcap"), "{stderr}");
+    let left: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    assert_eq!(left, ["other.mcap"], "partial output left behind");
+}
