@@ -3,7 +3,8 @@
 # and evaluates them together. Each epoch sees at most MAX_SAMPLES training samples, drawn anew
 # every epoch (candle training here runs at about 500 samples/s; a full epoch of the 470k
 # training samples would take 16 minutes).
-# usage: tools/train_models.sh DATASET_DIR [MAX_SAMPLES]
+# The test-split figures use 20,000 (per model) and 30,000 (the table) evenly spaced test samples.
+# usage: [VARIANTS="3d-a 3d-m 3d 2d"] tools/train_models.sh DATASET_DIR [MAX_SAMPLES]
 set -euo pipefail
 data="${1:?usage: tools/train_models.sh DATASET_DIR [MAX_SAMPLES]}"
 max="${2:-40000}"
@@ -11,7 +12,7 @@ cd "$(dirname "$0")/.."
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/roundview-target}"
 cargo build --release --quiet
 roundview="$CARGO_TARGET_DIR/release/roundview"
-for variant in 3d-a 3d-m 3d 2d; do
+for variant in ${VARIANTS:-3d-a 3d-m 3d 2d}; do
   "$roundview" --quiet train --data "$data" --variant "$variant" --max-samples-per-epoch "$max" --out "assets/models/$variant"
 done
-"$roundview" eval --data "$data" --models assets/models/2d,assets/models/3d,assets/models/3d-m,assets/models/3d-a --json assets/models/eval.json
+"$roundview" eval --data "$data" --max-samples 30000 --models assets/models/2d,assets/models/3d,assets/models/3d-m,assets/models/3d-a --json assets/models/eval.json

@@ -24,6 +24,9 @@ pub struct EvalArgs {
     /// Which split to evaluate on.
     #[arg(long, value_enum, default_value = "test")]
     pub split: SplitArg,
+    /// Evaluate at most this many samples of the split, evenly spaced (0: all).
+    #[arg(long, default_value_t = 0)]
+    pub max_samples: usize,
     /// Also write the figures as JSON here.
     #[arg(long)]
     pub json: Option<PathBuf>,
@@ -62,7 +65,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         SplitArg::Validation => Split::Validation,
         SplitArg::Test => Split::Test,
     };
-    let indices = set.indices(split);
+    let indices = super::train::evenly(set.indices(split), args.max_samples);
     if indices.is_empty() {
         anyhow::bail!("{}: no {split:?} samples", args.data.display());
     }

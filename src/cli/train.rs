@@ -45,9 +45,20 @@ pub struct TrainArgs {
     /// Continue from the directory's checkpoint.
     #[arg(long)]
     pub resume: bool,
+    /// Evaluate the trained model on at most this many test samples, evenly spaced (0: all).
+    #[arg(long, default_value_t = 20000)]
+    pub eval_samples: usize,
     /// Site file (default: the embedded Neuweiler site).
     #[arg(long)]
     pub site: Option<PathBuf>,
+}
+
+/// At most `max` of `indices`, evenly spaced (all when `max` is 0 or larger than the set).
+pub fn evenly(indices: Vec<usize>, max: usize) -> Vec<usize> {
+    if max == 0 || indices.len() <= max {
+        return indices;
+    }
+    (0..max).map(|k| indices[k * indices.len() / max]).collect()
 }
 
 struct Bar(Option<indicatif::ProgressBar>);

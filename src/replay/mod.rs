@@ -437,6 +437,8 @@ impl State {
             let base = baseline_future(set, i, self.options.baseline);
             let baseline_errors = self.baseline.add(&base, &[], &truth, &mask);
             frame_baseline.add(&base, &[], &truth, &mask);
+            let nll = crate::metrics::mixture_nll(prediction, b, &truth, &mask);
+            self.main.add_nll(nll);
             if let Some(map) = &mut self.map {
                 map.add(
                     &all_modes[prediction.map_mode(b, locations)],
@@ -444,6 +446,7 @@ impl State {
                     &truth,
                     &mask,
                 );
+                map.add_nll(nll);
             }
             let argmax = |v: &[f32]| {
                 v.iter()
@@ -460,6 +463,16 @@ impl State {
                     argmax(&prediction.acceleration[b * accelerations..(b + 1) * accelerations]),
                 )
             };
+            if predicted.0 != u8::MAX {
+                let right = (
+                    predicted.0 == set.location[i],
+                    predicted.1 == set.acceleration[i],
+                );
+                self.main.add_maneuver(right.0, right.1);
+                if let Some(map) = &mut self.map {
+                    map.add_maneuver(right.0, right.1);
+                }
+            }
             self.cases.push(CaseRecord {
                 track_id: set.meta[i].track_id,
                 frame: set.meta[i].frame,

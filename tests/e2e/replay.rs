@@ -218,3 +218,25 @@ fn bad_replay_inputs_are_clear_errors_without_partial_output() {
         .collect();
     assert_eq!(left, ["other.mcap"], "partial output left behind");
 }
+
+#[test]
+fn the_demo_replays_the_embedded_recording_through_the_shipped_model() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("demo");
+    let stdout = run_ok(&["demo", "--out", out.to_str().unwrap()]);
+    assert!(
+        stdout.contains("replayed recording 02, frames 0..=4500"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("open it with: rerun"), "{stdout}");
+    for file in ["demo.mcap", "demo.rrd", "demo.json"] {
+        assert!(out.join(file).is_file(), "{file} missing");
+    }
+    let figures: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("demo.json")).unwrap()).unwrap();
+    let rows = figures["figures"].as_array().unwrap();
+    let (model, baseline) = (&rows[1], &rows[2]);
+    assert_eq!(model["name"], "3D-A-W");
+    // The shipped model beats constant velocity at 4 s on the embedded recording.
+    assert!(model["rmse_m"][3].as_f64().unwrap() < baseline["rmse_m"][3].as_f64().unwrap());
+}
