@@ -435,43 +435,36 @@ pub fn table(rows: &[Figures]) -> String {
             "-".into()
         }
     };
-    let _ = writeln!(
-        out,
-        "RMSE (m), paper convention (mean of per-step RMSEs over steps 1-6, 7-12, 13-18, 19-25; heading term for 3-D):"
-    );
-    let _ = writeln!(
-        out,
-        "{:<8} {:>6} {:>6} {:>6} {:>6}",
-        "", "1 s", "2 s", "3 s", "4 s"
-    );
-    for r in rows {
+    let block = |out: &mut String, title: &str, values: &dyn Fn(&Figures) -> [f64; 4]| {
+        let _ = writeln!(out, "{title}");
         let _ = writeln!(
             out,
             "{:<8} {:>6} {:>6} {:>6} {:>6}",
-            r.name,
-            cell(r.rmse_paper_m[0]),
-            cell(r.rmse_paper_m[1]),
-            cell(r.rmse_paper_m[2]),
-            cell(r.rmse_paper_m[3])
+            "", "1 s", "2 s", "3 s", "4 s"
         );
-    }
-    let _ = writeln!(out, "RMSE (m), position only at exactly 1, 2, 3, 4 s:");
-    let _ = writeln!(
-        out,
-        "{:<8} {:>6} {:>6} {:>6} {:>6}",
-        "", "1 s", "2 s", "3 s", "4 s"
+        for r in rows {
+            let v = values(r);
+            let _ = writeln!(
+                out,
+                "{:<8} {:>6} {:>6} {:>6} {:>6}",
+                r.name,
+                cell(v[0]),
+                cell(v[1]),
+                cell(v[2]),
+                cell(v[3])
+            );
+        }
+    };
+    block(
+        &mut out,
+        "RMSE (m), paper convention (mean of per-step RMSEs over steps 1-6, 7-12, 13-18, 19-25; heading term for 3-D):",
+        &|r| r.rmse_paper_m,
     );
-    for r in rows {
-        let _ = writeln!(
-            out,
-            "{:<8} {:>6} {:>6} {:>6} {:>6}",
-            r.name,
-            cell(r.rmse_m[0]),
-            cell(r.rmse_m[1]),
-            cell(r.rmse_m[2]),
-            cell(r.rmse_m[3])
-        );
-    }
+    block(
+        &mut out,
+        "RMSE (m), position only at exactly 1, 2, 3, 4 s:",
+        &|r| r.rmse_m,
+    );
     let _ = writeln!(
         out,
         "{:<8} {:>7} {:>6} {:>6} {:>7} {:>7} {:>6} {:>7} {:>6} {:>6}",

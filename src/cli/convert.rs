@@ -7,7 +7,7 @@ use anyhow::Context;
 use clap::Args;
 
 use crate::bag::write_mcap;
-use crate::round::{read_recording, resolve_recordings};
+use crate::round::resolve_recordings;
 
 /// Arguments of `roundview convert`.
 #[derive(Debug, Args)]
@@ -55,17 +55,7 @@ pub fn run(args: ConvertArgs, progress: bool) -> anyhow::Result<()> {
     }
     for files in &recordings {
         let started = Instant::now();
-        let recording = read_recording(files)
-            .with_context(|| format!("failed to read recording {:02}", files.recording_id))?;
-        if recording.meta.location_id != site.location_id {
-            anyhow::bail!(
-                "recording {:02} is at location {}, but the site {} is location {}: pass --site with a site file for it",
-                files.recording_id,
-                recording.meta.location_id,
-                site.name,
-                site.location_id
-            );
-        }
+        let recording = super::read_at_site(files, &site)?;
         let output = output_path(&args, files.recording_id, several);
         let bar = super::progress_bar(progress, &format!("converting {:02}", files.recording_id));
         let mut report = |done: u64, total: u64| {

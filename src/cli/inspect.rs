@@ -6,7 +6,7 @@ use anyhow::Context;
 use clap::Args;
 
 use crate::config::MethodConfig;
-use crate::round::{read_recording, resolve_recordings};
+use crate::round::resolve_recordings;
 use crate::summary::summarize;
 
 /// Arguments of `roundview inspect`.
@@ -33,17 +33,7 @@ pub fn run(args: InspectArgs) -> anyhow::Result<()> {
         .with_context(|| format!("failed to find recordings in {}", args.input.display()))?;
     let mut summaries = Vec::new();
     for files in &recordings {
-        let recording = read_recording(files)
-            .with_context(|| format!("failed to read recording {:02}", files.recording_id))?;
-        if recording.meta.location_id != site.location_id {
-            anyhow::bail!(
-                "recording {:02} is at location {}, but the site {} is location {}: pass --site with a site file for it",
-                files.recording_id,
-                recording.meta.location_id,
-                site.name,
-                site.location_id
-            );
-        }
+        let recording = super::read_at_site(files, &site)?;
         let summary = summarize(&recording, &site, method.acceleration_threshold_mps2);
         if !args.json {
             super::print(&summary.to_string())?;
