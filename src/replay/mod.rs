@@ -94,6 +94,9 @@ pub struct CaseRecord {
     pub errors: SampleErrors,
     /// The baseline's errors.
     pub baseline_errors: SampleErrors,
+    /// The mixture mean and the true future in the site frame (from the pose at t).
+    #[serde(skip)]
+    pub paths: [Vec<[f64; 2]>; 2],
 }
 
 /// What a replay measured.
@@ -194,6 +197,9 @@ pub fn replay(
         let rec = viz::create(&tmp, &format!("roundview-replay-{:02}", meta.recording_id))?;
         viz::send_blueprint(&rec)?;
         viz::log_site(&rec, site, &background)?;
+        if let Some(anchors) = &predictor.anchors {
+            viz::log_anchor_legend(&rec, site, anchors)?;
+        }
         let parameters = format!(
             "model: {}\nframes: {first}..={last}\nprediction every {} frames\nmodes drawn: {}\nbaseline: {}\ntracks: {}",
             predictor.config.variant.name(),
@@ -235,9 +241,26 @@ pub fn replay(
             .filter(|c| c.errors.fde_m.is_finite())
             .collect();
         worst.sort_by(|a, b| b.errors.fde_m.total_cmp(&a.errors.fde_m));
-        for case in worst.iter().take(10) {
+        for (rank, case) in worst.iter().take(10).enumerate() {
+            // Each worst case gets its own entity at its time: its prediction and its truth.
+            let entity = format!("{}/{}", viz::WORST, rank + 1);
+            viz::set_frame(&rec, case.frame, meta.frame_rate_hz);
+            viz::log_paths(
+                &rec,
+                &entity,
+                &case.paths,
+                &[
+                    viz::color([255, 64, 64], 255),
+                    viz::color([20, 20, 20], 200),
+                ],
+                0.3,
+                Some(vec![
+                    format!("worst {}: track {} (prediction)", rank + 1, case.track_id),
+                    "truth".to_string(),
+                ]),
+            )?;
             report_md.push_str(&format!(
-                "| {} | {} | {:.2} | {:.2} | {:.2} |\n",
+                "| [{}](recording://{entity}) | {} | {:.2} | {:.2} | {:.2} |\n",
                 case.track_id,
                 case.frame,
                 f64::from(case.frame) / meta.frame_rate_hz,
@@ -483,6 +506,7 @@ impl State {
                 speed_mps: set.meta[i].speed_mps,
                 errors,
                 baseline_errors,
+                paths: [Vec::new(), Vec::new()],
             });
             if focus
                 .as_ref()
@@ -502,6 +526,9 @@ impl State {
             let valid = mask.iter().take_while(|&&m| m > 0.5).count();
             means.push(path(&mixture, steps));
             truths.push(path(&truth, valid));
+            if let Some(case) = self.cases.last_mut() {
+                case.paths = [path(&mixture, steps), path(&truth, valid)];
+            }
             baselines.push(path(&base, steps));
             let probabilities = prediction.probabilities(b);
             let mut order: Vec<usize> = (0..prediction.modes).collect();

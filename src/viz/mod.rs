@@ -39,6 +39,10 @@ pub const MODES: &str = "world/prediction/modes";
 pub const ANCHORS: &str = "world/prediction/anchors";
 /// Entity of the GMM ellipses.
 pub const ELLIPSES: &str = "world/prediction/ellipses";
+/// Root of the worst cases' entities (one per case, at its time).
+pub const WORST: &str = "world/worst";
+/// Entity of the anchors' legend (static, in a corner of the top view).
+pub const ANCHOR_LEGEND: &str = "world/legend/anchors";
 /// Entity of the baseline's prediction.
 pub const BASELINE: &str = "world/prediction/baseline";
 /// Root of the metric series.
@@ -154,6 +158,51 @@ pub fn log_site(rec: &RecordingStream, site: &Site, background_png: &[u8]) -> Re
             .with_labels(labels)
             .with_radii([0.12])
             .with_draw_order(-5.0),
+    )
+    .map_err(rerun_error)
+}
+
+/// Logs the anchors (static) as a legend in the top-left corner of the view: every anchor
+/// from one origin at 0.35 scale, coloured by location class, each location labelled once.
+pub fn log_anchor_legend(
+    rec: &RecordingStream,
+    site: &Site,
+    anchors: &crate::dataset::Anchors,
+) -> Result<(), VizError> {
+    let width_m = f64::from(site.image.width_px) * site.image.meters_per_px();
+    let origin = [width_m * 0.12, -22.0];
+    let scale = 0.35;
+    let mut strips = Vec::new();
+    let mut colors = Vec::new();
+    let mut labels = Vec::new();
+    for (k, trajectory) in anchors.trajectories.iter().enumerate() {
+        let location = (k % anchors.num_locations) as u8 + 1;
+        let acceleration = k / anchors.num_locations;
+        strips.push(
+            std::iter::once(view_point(origin[0], origin[1]))
+                .chain(trajectory.iter().map(|p| {
+                    view_point(
+                        origin[0] + scale * f64::from(p[0]),
+                        origin[1] + scale * f64::from(p[1]),
+                    )
+                }))
+                .collect::<Vec<_>>(),
+        );
+        colors.push(rgba(location_color(Some(location)), 220));
+        // One label per location (on its constant-speed anchor) keeps the legend readable.
+        labels.push(if acceleration == 0 {
+            format!("loc {location}")
+        } else {
+            String::new()
+        });
+    }
+    rec.log_static(
+        ANCHOR_LEGEND,
+        &LineStrips2D::new(strips)
+            .with_colors(colors)
+            .with_labels(labels)
+            .with_radii([0.12])
+            .with_draw_order(8.0),
     )
     .map_err(rerun_error)
 }

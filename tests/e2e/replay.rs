@@ -136,6 +136,8 @@ fn replay_writes_a_recording_and_its_figures() {
         "/world/prediction/ellipses",
         "/report",
         "/maneuvers",
+        "/world/legend/anchors",
+        "/world/worst/1",
     ] {
         assert!(entities[entity].as_u64().unwrap_or(0) > 0, "no {entity}");
     }
