@@ -89,17 +89,11 @@ pub fn frame_nanos(frame: u32, frame_rate_hz: f64) -> u64 {
 mod tests {
     use super::*;
     use crate::site::Site;
-    use crate::synth::{SynthConfig, simulate};
 
     #[test]
     fn frames_stream_in_time_order_and_a_range_reads_only_its_frames() {
         let site = Site::neuweiler();
-        let config = SynthConfig {
-            duration_s: 60.0,
-            warm_up_s: 40.0,
-            ..SynthConfig::default()
-        };
-        let recording = simulate(&site, &config).unwrap();
+        let recording = crate::synth::test_recording(60.0, 40.0, 7);
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("r.mcap");
         write_mcap(&recording, &site, &path, &mut |_, _| {}).unwrap();

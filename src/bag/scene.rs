@@ -353,18 +353,10 @@ mod tests {
     use prost::Message;
 
     use super::*;
-    use crate::site::Site;
-    use crate::synth::{SynthConfig, simulate};
 
     #[test]
     fn hand_encoded_road_users_decode_as_the_foxglove_message() {
-        let site = Site::neuweiler();
-        let config = SynthConfig {
-            duration_s: 8.0,
-            warm_up_s: 40.0,
-            ..SynthConfig::default()
-        };
-        let recording = simulate(&site, &config).unwrap();
+        let recording = crate::synth::test_recording(8.0, 40.0, 7);
         let rows: Vec<usize> = (0..recording.tracks.len())
             .filter(|&r| recording.tracks.frame[r] == 100)
             .collect();

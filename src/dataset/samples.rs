@@ -296,7 +296,6 @@ fn add_sample(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::synth::{SynthConfig, simulate};
 
     #[test]
     fn angles_wrap_to_minus_pi_exclusive() {
@@ -316,12 +315,7 @@ mod tests {
     #[test]
     fn samples_are_relative_to_the_pose_at_t_and_masked_past_the_end() {
         let site = Site::neuweiler();
-        let config = SynthConfig {
-            duration_s: 60.0,
-            warm_up_s: 40.0,
-            ..SynthConfig::default()
-        };
-        let recording = simulate(&site, &config).unwrap();
+        let recording = crate::synth::test_recording(60.0, 40.0, 7);
         let method = MethodConfig::default();
         let set = samples(&recording, &site, &method);
         assert!(set.len() > 100, "{} samples", set.len());

@@ -38,11 +38,6 @@ impl Lstm {
         })
     }
 
-    /// Hidden size.
-    pub fn hidden(&self) -> usize {
-        self.hidden
-    }
-
     /// The input projection of inputs (M, input) -> (M, 4 hidden), bias included.
     pub fn project(&self, x: &Tensor) -> Result<Tensor> {
         // The biases are added here, not summed once at construction: the variables change
@@ -109,12 +104,7 @@ impl Lstm {
     }
 }
 
-/// Leaky ReLU as one op per side.
-pub fn leaky_relu(x: &Tensor, slope: f64) -> Result<Tensor> {
-    candle_nn::ops::leaky_relu(x, slope)
-}
-
 /// A linear layer followed by leaky ReLU.
 pub fn linear_leaky(layer: &candle_nn::Linear, x: &Tensor, slope: f64) -> Result<Tensor> {
-    leaky_relu(&layer.forward(x)?, slope)
+    candle_nn::ops::leaky_relu(&layer.forward(x)?, slope)
 }

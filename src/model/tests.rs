@@ -5,18 +5,10 @@ use super::*;
 use crate::config::MethodConfig;
 use crate::dataset::{Split, compute_anchors, make_batch, samples};
 use crate::site::Site;
-use crate::synth::{SynthConfig, simulate};
 
 fn small_set() -> crate::dataset::SampleSet {
-    let site = Site::neuweiler();
-    let config = SynthConfig {
-        duration_s: 120.0,
-        warm_up_s: 60.0,
-        seed: 3,
-        ..SynthConfig::default()
-    };
-    let recording = simulate(&site, &config).unwrap();
-    samples(&recording, &site, &MethodConfig::default())
+    let recording = crate::synth::test_recording(120.0, 60.0, 3);
+    samples(&recording, &Site::neuweiler(), &MethodConfig::default())
 }
 
 fn predictor(variant: Variant, set: &crate::dataset::SampleSet) -> Predictor {

@@ -115,13 +115,17 @@ pub fn simulate(site: &Site, config: &SynthConfig) -> Result<Recording, SynthErr
     ))
 }
 
-/// Counts of the classes in a recording, in [`AgentClass::ALL`] order.
-pub fn class_counts(recording: &Recording) -> [usize; 8] {
-    let mut counts = [0; 8];
-    for t in &recording.tracks_meta {
-        counts[t.class.index()] += 1;
-    }
-    counts
+/// A short simulated recording at Neuweiler for tests: `duration_s` recorded after `warm_up_s`
+/// of warm-up, with `seed`.
+#[cfg(test)]
+pub(crate) fn test_recording(duration_s: f64, warm_up_s: f64, seed: u64) -> Recording {
+    let config = SynthConfig {
+        duration_s,
+        warm_up_s,
+        seed,
+        ..SynthConfig::default()
+    };
+    simulate(&Site::neuweiler(), &config).expect("the default configuration simulates")
 }
 
 #[cfg(test)]

@@ -172,47 +172,27 @@ fn bad_replay_inputs_are_clear_errors_without_partial_output() {
     let (model, mcap, _) = fixtures();
     let dir = tempfile::tempdir().unwrap();
     let rrd = dir.path().join("x.rrd");
-    let stderr = run_err(&[
-        "replay",
-        mcap.to_str().unwrap(),
-        "--model",
-        "/no/model",
-        "-o",
-        rrd.to_str().unwrap(),
-    ]);
+    let replay_err = |input: &Path, model: &Path, extra: &[&str]| {
+        let mut args = vec![
+            "replay",
+            input.to_str().unwrap(),
+            "--model",
+            model.to_str().unwrap(),
+            "-o",
+            rrd.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        run_err(&args)
+    };
+    let stderr = replay_err(mcap, Path::new("/no/model"), &[]);
     assert!(stderr.contains("/no/model"), "{stderr}");
-    let stderr = run_err(&[
-        "replay",
-        mcap.to_str().unwrap(),
-        "--model",
-        model.to_str().unwrap(),
-        "-o",
-        rrd.to_str().unwrap(),
-        "--from-frame",
-        "999999",
-    ]);
+    let stderr = replay_err(mcap, model, &["--from-frame", "999999"]);
     assert!(stderr.contains("no frames in 999999"), "{stderr}");
-    let stderr = run_err(&[
-        "replay",
-        mcap.to_str().unwrap(),
-        "--model",
-        model.to_str().unwrap(),
-        "-o",
-        rrd.to_str().unwrap(),
-        "--rate",
-        "3",
-    ]);
+    let stderr = replay_err(mcap, model, &["--rate", "3"]);
     assert!(stderr.contains("multiple of 4"), "{stderr}");
     let not_ours = dir.path().join("other.mcap");
     std::fs::write(&not_ours, b"not an mcap").unwrap();
-    let stderr = run_err(&[
-        "replay",
-        not_ours.to_str().unwrap(),
-        "--model",
-        model.to_str().unwrap(),
-        "-o",
-        rrd.to_str().unwrap(),
-    ]);
+    let stderr = replay_err(&not_ours, model, &[]);
     assert!(stderr.contains("other.mcap"), "{stderr}");
     let left: Vec<_> = std::fs::read_dir(dir.path())
         .unwrap()
