@@ -128,6 +128,11 @@ impl Accumulator {
         }
     }
 
+    /// An empty accumulator with the same horizons and conventions, named `name`.
+    pub fn empty_like(&self, name: &str) -> Accumulator {
+        Accumulator::new(name, self.steps, self.step_s, self.heading_term)
+    }
+
     /// Adds one sample: the point estimate, every mode's mean (for min-over-modes), the truth
     /// and its mask. Returns the sample's errors.
     pub fn add(

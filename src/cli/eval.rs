@@ -44,6 +44,8 @@ pub enum SplitArg {
     Validation,
     /// Test split.
     Test,
+    /// Every sample (the figures `roundview triage` reports for the same recordings).
+    All,
 }
 
 /// Runs `roundview eval`.
@@ -61,13 +63,18 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     let set = samples_of(&args.data, args.recordings.as_deref(), &site, method)
         .with_context(|| format!("failed to read samples from {}", args.data.display()))?;
     let split = match args.split {
-        SplitArg::Train => Split::Train,
-        SplitArg::Validation => Split::Validation,
-        SplitArg::Test => Split::Test,
+        SplitArg::Train => Some(Split::Train),
+        SplitArg::Validation => Some(Split::Validation),
+        SplitArg::Test => Some(Split::Test),
+        SplitArg::All => None,
     };
-    let indices = super::train::evenly(set.indices(split), args.max_samples);
+    let indices = super::train::evenly(
+        split.map_or_else(|| (0..set.len()).collect(), |s| set.indices(s)),
+        args.max_samples,
+    );
+    let split_name = split.map_or("all".to_string(), |s| format!("{s:?}"));
     if indices.is_empty() {
-        anyhow::bail!("{}: no {split:?} samples", args.data.display());
+        anyhow::bail!("{}: no {split_name} samples", args.data.display());
     }
     let step_s = method.downsample as f64 / 25.0;
     let mut rows = Vec::new();
@@ -83,7 +90,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             .context("failed to write the JSON figures")?;
     }
     super::print(&format!(
-        "{} {split:?} samples\n{}",
+        "{} {split_name} samples\n{}",
         indices.len(),
         table(&rows)
     ))

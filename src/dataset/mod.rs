@@ -10,7 +10,9 @@ mod samples;
 pub use anchors::{AnchorError, Anchors, compute_anchors, render_anchors_png};
 pub use batch::{Batch, make_batch};
 pub use labels::{EXCLUDED_ZONES, RowLabels, label_rows};
-pub use samples::{SampleMeta, SampleSet, Split, samples, split_of_tracks, wrap_angle};
+pub use samples::{
+    SampleMeta, SampleSet, Split, samples, samples_labelled, split_of_tracks, wrap_angle,
+};
 
 use std::path::Path;
 

@@ -163,7 +163,22 @@ fn neighbour_zone(site: &Site, ego_zone: ZoneId, other: ZoneId) -> bool {
 
 /// All samples of one recording.
 pub fn samples(recording: &Recording, site: &Site, config: &MethodConfig) -> SampleSet {
-    let labels = label_rows(recording, site, config);
+    samples_labelled(
+        recording,
+        site,
+        config,
+        &label_rows(recording, site, config),
+    )
+}
+
+/// All samples of one recording with its rows' labels given (replay labels a window of a
+/// recording with the location classes of the whole tracks).
+pub fn samples_labelled(
+    recording: &Recording,
+    site: &Site,
+    config: &MethodConfig,
+    labels: &RowLabels,
+) -> SampleSet {
     let by_frame = recording.rows_by_frame();
     let splits = split_of_tracks(recording.num_tracks());
     let mut set = SampleSet {
@@ -193,7 +208,7 @@ pub fn samples(recording: &Recording, site: &Site, config: &MethodConfig) -> Sam
                 recording,
                 site,
                 config,
-                &labels,
+                labels,
                 &by_frame,
                 row,
                 splits[track.track_id as usize],

@@ -28,6 +28,7 @@ pub use schema::{
 };
 pub use write::{
     recording_meta_fields, recording_to_csv, temporary_path, write_atomically, write_recording,
+    write_via_temporary,
 };
 
 /// The one row of `XX_recordingMeta.csv`.

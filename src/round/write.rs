@@ -113,6 +113,29 @@ pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), RoundError> {
     })
 }
 
+/// Runs `write` on the temporary file beside `path` and renames it into place when it
+/// succeeds; when it fails, removes the temporary file and leaves an existing `path` as it was.
+pub fn write_via_temporary<T, E>(
+    path: &Path,
+    write: impl FnOnce(&Path) -> Result<T, E>,
+    io_error: impl FnOnce(std::io::Error) -> E,
+) -> Result<T, E> {
+    let tmp = temporary_path(path);
+    match write(&tmp) {
+        Ok(value) => match std::fs::rename(&tmp, path) {
+            Ok(()) => Ok(value),
+            Err(e) => {
+                let _ = std::fs::remove_file(&tmp);
+                Err(io_error(e))
+            }
+        },
+        Err(e) => {
+            let _ = std::fs::remove_file(&tmp);
+            Err(e)
+        }
+    }
+}
+
 /// The temporary file beside `path` that an atomic write goes through.
 pub fn temporary_path(path: &Path) -> PathBuf {
     let name = path

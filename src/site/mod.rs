@@ -453,6 +453,37 @@ impl Site {
             .find(|a| a.exit_lane == zone || a.entry_lanes.contains(&zone))
     }
 
+    /// The route of a track through the site from the zones of its rows in order: the arm it
+    /// entered from (its first entry lane or bypass) and the arm it left by (its last exit
+    /// lane, or where its last bypass leads). None where the track was not seen there.
+    pub fn route_of(
+        &self,
+        zones: impl IntoIterator<Item = Option<ZoneId>>,
+    ) -> (Option<&str>, Option<&str>) {
+        let (mut entry, mut exit) = (None, None);
+        let mut last = None;
+        for zone in zones.into_iter().flatten() {
+            if last == Some(zone) {
+                continue;
+            }
+            last = Some(zone);
+            match self.zone_kind(zone) {
+                Some(ZoneKind::Entry) if entry.is_none() => {
+                    entry = self.arm_of_lane(zone).map(|a| a.name.as_str());
+                }
+                Some(ZoneKind::Exit) => exit = self.arm_of_lane(zone).map(|a| a.name.as_str()),
+                Some(ZoneKind::Bypass) => {
+                    if let Some(lane) = self.lane(zone, LaneKind::Bypass) {
+                        entry = entry.or(Some(lane.arm.as_str()));
+                        exit = lane.to_arm.as_deref().or(exit);
+                    }
+                }
+                _ => {}
+            }
+        }
+        (entry, exit)
+    }
+
     /// The lane with this zone id and kind.
     pub fn lane(&self, zone: ZoneId, kind: LaneKind) -> Option<&Lane> {
         self.lanes.iter().find(|l| l.zone == zone && l.kind == kind)

@@ -1,0 +1,135 @@
+//! Windows of an MCAP recording as `Recording`s, and the labels that need whole tracks.
+
+use crate::bag::{Bag, BagError};
+use crate::config::MethodConfig;
+use crate::dataset::{RowLabels, SampleSet, label_rows, samples_labelled};
+use crate::round::{Recording, TrackMeta, Tracks};
+use crate::site::Site;
+
+/// Frames read before a window so that every sample in it has its 2 s of history.
+pub(crate) const HISTORY_MARGIN_FRAMES: u32 = 52;
+
+/// A window of the recording as a `Recording` (tracks clipped to the frames first..=last).
+pub(crate) fn window_recording(
+    bag: &Bag,
+    tracks_meta: &[TrackMeta],
+    first: u32,
+    last: u32,
+) -> Result<Recording, BagError> {
+    let mut per_track: Vec<Vec<(u32, u32, [f64; 13])>> = vec![Vec::new(); tracks_meta.len()];
+    for frame in bag.frames(Some((first, last))) {
+        let frame = frame?;
+        let columns = frame.float_columns();
+        for (i, &track_id) in frame.track_id.iter().enumerate() {
+            let id = track_id as usize;
+            if id < per_track.len() {
+                let values: [f64; 13] = std::array::from_fn(|c| columns[c][i]);
+                per_track[id].push((frame.frame, frame.track_lifetime[i], values));
+            }
+        }
+    }
+    let mut tracks = Tracks::default();
+    let mut metas = Vec::with_capacity(tracks_meta.len());
+    for (meta, rows) in tracks_meta.iter().zip(&per_track) {
+        let mut clipped = meta.clone();
+        clipped.num_frames = rows.len() as u32;
+        if let (Some(a), Some(b)) = (rows.first(), rows.last()) {
+            clipped.initial_frame = a.0;
+            clipped.final_frame = b.0;
+        }
+        for (frame, lifetime, values) in rows {
+            tracks.track_id.push(meta.track_id);
+            tracks.frame.push(*frame);
+            tracks.track_lifetime.push(*lifetime);
+            for (column, value) in tracks.float_columns_mut().into_iter().zip(values) {
+                column.push(*value);
+            }
+        }
+        metas.push(clipped);
+    }
+    Ok(Recording::from_parts(
+        bag.recording_meta().clone(),
+        metas,
+        tracks,
+        Vec::new(),
+    ))
+}
+
+/// What only a whole track tells: the location class of each of its rows (the next zone it
+/// enters may lie beyond a window) and its route.
+#[derive(Debug, Clone, Default)]
+struct TrackFacts {
+    initial_frame: u32,
+    location: Vec<u8>,
+    entry_arm: Option<String>,
+    exit_arm: Option<String>,
+}
+
+/// The whole-track labels of a recording, so that a windowed replay labels every sample as
+/// `roundview eval` does on the whole recording.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct TrackLabels {
+    tracks: Vec<TrackFacts>,
+}
+
+impl TrackLabels {
+    /// Reads the positions of the whole recording once and labels every track.
+    pub(crate) fn of(
+        bag: &Bag,
+        tracks_meta: &[TrackMeta],
+        site: &Site,
+        method: &MethodConfig,
+    ) -> Result<TrackLabels, BagError> {
+        let whole = window_recording(bag, tracks_meta, 0, bag.recording_meta().last_frame())?;
+        let labels = label_rows(&whole, site, method);
+        let tracks = whole
+            .tracks_meta
+            .iter()
+            .zip(&whole.track_rows)
+            .map(|(meta, rows)| {
+                let (entry, exit) = site.route_of(labels.zone[rows.clone()].iter().copied());
+                TrackFacts {
+                    initial_frame: meta.initial_frame,
+                    location: labels.location[rows.clone()].to_vec(),
+                    entry_arm: entry.map(str::to_string),
+                    exit_arm: exit.map(str::to_string),
+                }
+            })
+            .collect();
+        Ok(TrackLabels { tracks })
+    }
+
+    /// The entry and exit arms of a track ("-" where it was not seen there).
+    pub(crate) fn route(&self, track_id: u32) -> (String, String) {
+        let facts = self.tracks.get(track_id as usize);
+        let name = |arm: Option<&String>| arm.map_or("-".to_string(), String::clone);
+        (
+            name(facts.and_then(|f| f.entry_arm.as_ref())),
+            name(facts.and_then(|f| f.exit_arm.as_ref())),
+        )
+    }
+
+    /// The samples of a window, labelled with the whole tracks' location classes.
+    pub(crate) fn samples(
+        &self,
+        window: &Recording,
+        site: &Site,
+        method: &MethodConfig,
+    ) -> SampleSet {
+        let mut labels: RowLabels = label_rows(window, site, method);
+        let t = &window.tracks;
+        for row in 0..t.len() {
+            if !labels.kept[row] {
+                continue;
+            }
+            let whole = self.tracks.get(t.track_id[row] as usize).and_then(|f| {
+                let at = t.frame[row].checked_sub(f.initial_frame)? as usize;
+                f.location.get(at).copied()
+            });
+            if let Some(class) = whole {
+                labels.location[row] = class;
+            }
+        }
+        samples_labelled(window, site, method, &labels)
+    }
+}
