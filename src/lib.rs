@@ -18,4 +18,5 @@ pub mod site;
 pub mod style;
 pub mod summary;
 pub mod synth;
+pub mod triage;
 pub mod viz;

@@ -12,6 +12,7 @@ mod inspect;
 mod replay;
 mod synth;
 mod train;
+mod triage;
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -42,6 +43,9 @@ pub enum Command {
     Demo(demo::DemoArgs),
     /// Replay an MCAP recording through a trained predictor into a Rerun recording (.rrd).
     Replay(replay::ReplayArgs),
+    /// Rank, group and draw the failure cases of a predictor (report, worst.rrd, metrics
+    /// table), or compare two models.
+    Triage(triage::TriageArgs),
     /// Simulate traffic at a roundabout and write a recording in the RounD format.
     Synth(synth::SynthArgs),
     /// Summarise recordings: classes, speeds, acceleration classes, zones, routes.
@@ -87,6 +91,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Demo(args) => demo::run(args, progress),
         Command::Replay(args) => replay::run(args, progress),
+        Command::Triage(args) => triage::run(args, progress),
         Command::Synth(args) => synth::run(args, progress),
         Command::Inspect(args) => inspect::run(args),
         Command::Convert(args) => convert::run(args, progress),

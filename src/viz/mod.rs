@@ -330,7 +330,12 @@ pub fn send_blueprint(rec: &RecordingStream) -> Result<(), VizError> {
     let side = Vertical::new([rmse.into(), maneuvers.into(), report.into()])
         .with_row_shares([0.4, 0.25, 0.35]);
     let root = Horizontal::new([top.into(), side.into()]).with_column_shares([0.68, 0.32]);
-    Blueprint::new(root)
+    activate(rec, Blueprint::new(root))
+}
+
+/// Sends a layout as the recording's active and default blueprint.
+pub fn activate(rec: &RecordingStream, blueprint: Blueprint) -> Result<(), VizError> {
+    blueprint
         .send(
             rec,
             rerun::blueprint::BlueprintActivation {

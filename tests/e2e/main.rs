@@ -7,4 +7,5 @@ mod inspect;
 mod model;
 mod replay;
 mod synth;
+mod triage;
 mod util;

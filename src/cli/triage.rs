@@ -1,0 +1,228 @@
+//! `roundview triage`: rank, group and draw the failure cases of a predictor on MCAP
+//! recordings; `--compare A B` lists where one model is worse than the other.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::Context;
+use clap::Args;
+
+use crate::bag::Bag;
+use crate::metrics::table;
+use crate::model::{Baseline, Predictor};
+use crate::round::AgentClass;
+use crate::site::Site;
+use crate::triage::{Filter, Input, ManeuverFilter, Metric, TriageOptions};
+
+/// Arguments of `roundview triage`.
+#[derive(Debug, Args)]
+pub struct TriageArgs {
+    /// MCAP files written by `roundview convert`, or folders of them.
+    #[arg(required = true)]
+    pub inputs: Vec<PathBuf>,
+    /// A model directory (default: the shipped 3D-A model).
+    #[arg(long, conflicts_with = "compare")]
+    pub model: Option<PathBuf>,
+    /// Compare two model directories: where is A worse than B?
+    #[arg(long, num_args = 2, value_names = ["MODEL_A", "MODEL_B"])]
+    pub compare: Option<Vec<PathBuf>>,
+    /// The folder to write the report, worst.rrd and the metrics table into.
+    #[arg(long, short)]
+    pub output: PathBuf,
+    /// The metric cases are ranked by.
+    #[arg(long, value_enum, default_value = "fde-4s")]
+    pub rank_by: Metric,
+    /// Cases in the worst-case list and in worst.rrd.
+    #[arg(long, default_value_t = 20)]
+    pub top: usize,
+    /// At most this many worst cases from one track.
+    #[arg(long, default_value_t = 1)]
+    pub per_track: usize,
+    /// Only these vehicle classes (comma-separated RounD words: car,van,truck,bus,trailer).
+    #[arg(long, value_delimiter = ',', value_parser = parse_class)]
+    pub class: Option<Vec<AgentClass>>,
+    /// Only cases in these zones at t (comma-separated zone ids).
+    #[arg(long, value_delimiter = ',')]
+    pub zone: Option<Vec<u16>>,
+    /// Only these true maneuvers: LOCATION or LOCATION:ACCELERATION, e.g. 3 or
+    /// 3:slowing_down (comma-separated).
+    #[arg(long, value_delimiter = ',')]
+    pub maneuver: Option<Vec<ManeuverFilter>>,
+    /// Only cases with at least this FDE (m).
+    #[arg(long)]
+    pub min_fde: Option<f64>,
+    /// First frame of each recording.
+    #[arg(long)]
+    pub from_frame: Option<u32>,
+    /// Last frame of each recording.
+    #[arg(long)]
+    pub to_frame: Option<u32>,
+    /// The baseline to compare with.
+    #[arg(long, value_enum, default_value = "cv")]
+    pub baseline: Baseline,
+    /// Context shown before and after each worst case, s.
+    #[arg(long, default_value_t = 4.0)]
+    pub context_s: f64,
+    /// Write the metrics table as CSV instead of Parquet.
+    #[arg(long)]
+    pub csv: bool,
+}
+
+fn parse_class(word: &str) -> Result<AgentClass, String> {
+    AgentClass::parse(word.trim()).ok_or_else(|| {
+        format!("expected a RounD class (car, van, truck, bus, trailer, motorcycle, bicycle, pedestrian), found {word:?}")
+    })
+}
+
+/// The MCAP files named by the arguments: files as given, folders by their `*.mcap` files.
+fn mcap_files(inputs: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    for input in inputs {
+        if input.is_dir() {
+            let mut found: Vec<PathBuf> = std::fs::read_dir(input)
+                .with_context(|| format!("failed to list {}", input.display()))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
+                .collect();
+            if found.is_empty() {
+                anyhow::bail!("{}: the folder holds no .mcap files", input.display());
+            }
+            found.sort();
+            out.extend(found);
+        } else {
+            out.push(input.clone());
+        }
+    }
+    Ok(out)
+}
+
+fn open_input(path: &Path) -> anyhow::Result<Input> {
+    let bag = Bag::open(path).with_context(|| format!("failed to open {}", path.display()))?;
+    let site = match bag
+        .site_toml()
+        .with_context(|| format!("{}: failed to read the attached site file", path.display()))?
+    {
+        Some(text) => Site::from_toml(&text, Path::new("site.toml (attached to the MCAP)"))
+            .with_context(|| format!("{}: the attached site file is invalid", path.display()))?,
+        None => Site::neuweiler(),
+    };
+    Ok(Input { bag, site })
+}
+
+fn load(dir: &Path) -> anyhow::Result<Predictor> {
+    Predictor::load(dir).with_context(|| format!("failed to load the model {}", dir.display()))
+}
+
+/// Runs `roundview triage`.
+pub fn run(args: TriageArgs, progress: bool) -> anyhow::Result<()> {
+    let inputs = mcap_files(&args.inputs)?
+        .iter()
+        .map(|p| open_input(p))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    if args.top == 0 {
+        anyhow::bail!("--top must be at least 1");
+    }
+    let options = TriageOptions {
+        metric: args.rank_by,
+        top: args.top,
+        per_track: args.per_track,
+        filter: Filter {
+            classes: args.class.clone(),
+            zones: args.zone.clone(),
+            maneuvers: args.maneuver.clone(),
+            min_fde_m: args.min_fde,
+        },
+        frames: match (args.from_frame, args.to_frame) {
+            (None, None) => None,
+            (a, b) => Some((a.unwrap_or(0), b.unwrap_or(u32::MAX))),
+        },
+        baseline: args.baseline,
+        csv: args.csv,
+        context_s: args.context_s,
+    };
+    let started = Instant::now();
+    let bar = super::progress_bar(progress, "predicting");
+    let mut report_progress = |done: u64, total: u64| {
+        if let Some(bar) = &bar {
+            bar.set_length(total);
+            bar.set_position(done);
+        }
+    };
+    if let Some(models) = &args.compare {
+        let (a, b) = (load(&models[0])?, load(&models[1])?);
+        let names = [
+            format!("{} ({})", a.config.variant.name(), models[0].display()),
+            format!("{} ({})", b.config.variant.name(), models[1].display()),
+        ];
+        let report = crate::triage::compare(
+            &inputs,
+            [&a, &b],
+            names,
+            &options,
+            &args.output,
+            &mut report_progress,
+        )
+        .context("failed to compare the models")?;
+        if let Some(bar) = bar {
+            bar.finish_and_clear();
+        }
+        let mut text = format!(
+            "compared {} and {} on {} cases in {:.1} s: A worse on {}, B worse on {}\n",
+            report.names[0],
+            report.names[1],
+            report.pairs.len(),
+            started.elapsed().as_secs_f64(),
+            report.a_worse.len(),
+            report.b_worse.len()
+        );
+        for file in &report.files {
+            text.push_str(&format!("wrote {}\n", super::shown(file).display()));
+        }
+        return super::print(&text);
+    }
+    let model = args
+        .model
+        .clone()
+        .unwrap_or_else(super::replay::default_model);
+    let predictor = load(&model)?;
+    let report = crate::triage::triage(
+        &inputs,
+        &predictor,
+        &options,
+        &args.output,
+        &mut report_progress,
+    )
+    .context("triage failed")?;
+    if let Some(bar) = bar {
+        bar.finish_and_clear();
+    }
+    let mut text = format!(
+        "triaged {} recording(s) with {} in {:.1} s: {} predictions, {} pass the filter ({})\n{}worst cases by {}:\n",
+        inputs.len(),
+        predictor.config.variant.name(),
+        started.elapsed().as_secs_f64(),
+        report.predictions,
+        report.selected.len(),
+        options.filter.describe(),
+        table(&report.figures),
+        options.metric.name()
+    );
+    text.push_str("  rank  rec  track  frame   value    FDE  baseline\n");
+    for (rank, &i) in report.worst.iter().take(5).enumerate() {
+        let c = &report.cases[i];
+        text.push_str(&format!(
+            "  {:>4}  {:>3}  {:>5}  {:>5}  {:>6.2} {:>6.2}  {:>8.2}\n",
+            rank + 1,
+            format!("{:02}", c.recording_id),
+            c.track_id,
+            c.frame,
+            options.metric.of(c),
+            c.errors.fde_m,
+            c.baseline_errors.fde_m
+        ));
+    }
+    for file in &report.files {
+        text.push_str(&format!("wrote {}\n", super::shown(file).display()));
+    }
+    super::print(&text)
+}

@@ -1,0 +1,268 @@
+//! `worst.rrd`: the worst cases one after another on a `review` timeline, each with its
+//! context before and after, its prediction and its truth drawn as replay draws them, a
+//! marker entity per case, a state lane that names the case on screen and a linked list.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use rerun::blueprint::{
+    BarChartView, Blueprint, BlueprintPanel, Horizontal, SelectionPanel, Spatial2DView,
+    StateTimelineView, TextDocumentView, Vertical, components::PanelState,
+};
+
+use super::report::{maneuver_name, predicted_name};
+use super::{Input, TriageError, TriageOptions, io_error};
+use crate::model::Predictor;
+use crate::replay::{
+    CaseRecord, Context, Drawing, HISTORY_MARGIN_FRAMES, Measure, TrackLabels, log_road_users,
+    predict_window, window_recording,
+};
+use crate::viz::{self, VizError};
+
+/// Gap between two cases on the review timeline, s.
+const GAP_S: f64 = 2.0;
+/// Entity of the list of cases.
+pub const CASE_LIST: &str = "triage/cases";
+/// Entity of the state lane naming the case on screen.
+pub const CASE_LANE: &str = "triage/case";
+/// Entity of the state lane that marks the context before t and after it.
+pub const CASE_PHASE: &str = "triage/phase";
+/// Entity of the details of the case on screen.
+pub const CASE_DETAILS: &str = "triage/details";
+/// Parent entity of the per-case markers.
+pub const CASES: &str = "world/cases";
+
+/// Where the case of rank `rank` (0-based) starts on the review timeline, s.
+pub fn review_start_s(rank: usize, context_s: f64) -> f64 {
+    rank as f64 * (2.0 * context_s + GAP_S)
+}
+
+fn rerun_error(e: impl std::fmt::Display) -> VizError {
+    VizError::Rerun(e.to_string())
+}
+
+fn send_blueprint(rec: &rerun::RecordingStream) -> Result<(), VizError> {
+    let top = Spatial2DView::new("Worst cases").with_origin("/world");
+    let lane = StateTimelineView::new("Case on screen").with_origin("/triage");
+    let list = TextDocumentView::new("Cases").with_origin(format!("/{CASE_LIST}"));
+    let details = TextDocumentView::new("This case").with_origin(format!("/{CASE_DETAILS}"));
+    let maneuvers = BarChartView::new("Maneuver probabilities (k = acc * 8 + location)")
+        .with_origin(format!("/{}", viz::MANEUVERS));
+    let side = Vertical::new([lane.into(), details.into(), maneuvers.into(), list.into()])
+        .with_row_shares([0.16, 0.24, 0.18, 0.42]);
+    viz::activate(
+        rec,
+        Blueprint::new(Horizontal::new([top.into(), side.into()]).with_column_shares([0.66, 0.34]))
+            .with_blueprint_panel(BlueprintPanel::from_state(PanelState::Collapsed))
+            .with_selection_panel(SelectionPanel::from_state(PanelState::Collapsed)),
+    )
+}
+
+fn case_title(rank: usize, c: &CaseRecord) -> String {
+    format!(
+        "#{} rec {:02} track {} frame {}",
+        rank + 1,
+        c.recording_id,
+        c.track_id,
+        c.frame
+    )
+}
+
+/// Writes the worst cases `worst` (indices into `cases`) into `path`.
+pub(crate) fn write(
+    inputs: &[Input],
+    predictor: &Predictor,
+    cases: &[CaseRecord],
+    worst: &[usize],
+    options: &TriageOptions,
+    path: &Path,
+) -> Result<(), TriageError> {
+    let first = &inputs[0];
+    if let Some(other) = inputs.iter().find(|i| i.site.name != first.site.name) {
+        return Err(TriageError::Invalid(format!(
+            "{} is at {}, {} at {}: triage recordings of one site together",
+            first.bag.path().display(),
+            first.site.name,
+            other.bag.path().display(),
+            other.site.name
+        )));
+    }
+    let background = first
+        .bag
+        .background_png()
+        .map_err(crate::replay::ReplayError::from)?;
+    crate::round::write_via_temporary(
+        path,
+        |tmp| {
+            let rec = viz::create(tmp, "roundview-triage")?;
+            send_blueprint(&rec)?;
+            viz::log_site(&rec, &first.site, &background)?;
+            if let Some(anchors) = &predictor.anchors {
+                viz::log_anchor_legend(&rec, &first.site, anchors)?;
+            }
+            let mut list = format!(
+                "# The {} worst cases ({})\n\nClick a case to select its marker; its span on the `review` timeline is given in s.\n\n| case | track | frame | FDE (m) | baseline (m) | true -> predicted | review (s) |\n|---|---|---|---|---|---|---|\n",
+                worst.len(),
+                options.metric.name()
+            );
+            let mut labels: Vec<Option<TrackLabels>> = (0..inputs.len()).map(|_| None).collect();
+            for (rank, &i) in worst.iter().enumerate() {
+                let case = &cases[i];
+                let Some(k) = inputs
+                    .iter()
+                    .position(|x| x.bag.recording_meta().recording_id == case.recording_id)
+                else {
+                    continue;
+                };
+                let input = &inputs[k];
+                let bag = &input.bag;
+                let tracks_meta = bag
+                    .tracks_meta()
+                    .map_err(crate::replay::ReplayError::from)?;
+                if labels[k].is_none() {
+                    labels[k] = Some(
+                        TrackLabels::of(bag, &tracks_meta, &input.site, &predictor.config.method)
+                            .map_err(crate::replay::ReplayError::from)?,
+                    );
+                }
+                let Some(track_labels) = labels[k].as_ref() else {
+                    continue;
+                };
+                let rate = bag.recording_meta().frame_rate_hz;
+                let context = (options.context_s * rate).round() as u32;
+                let (a, b) = (
+                    case.frame.saturating_sub(context),
+                    (case.frame + context).min(bag.recording_meta().last_frame()),
+                );
+                let method = &predictor.config.method;
+                let recording = window_recording(
+                    bag,
+                    &tracks_meta,
+                    a.saturating_sub(HISTORY_MARGIN_FRAMES),
+                    b + method.downsample as u32 * method.future_steps as u32,
+                )
+                .map_err(crate::replay::ReplayError::from)?;
+                let p = predict_window(
+                    predictor,
+                    track_labels,
+                    &input.site,
+                    &recording,
+                    (case.frame, case.frame),
+                    &|m| m.track_id == case.track_id,
+                )?;
+                let start = review_start_s(rank, options.context_s);
+                let at = |frame: u32| start + f64::from(frame - a) / rate;
+                let title = case_title(rank, case);
+                let entity = format!("{CASES}/{}", rank + 1);
+                rec.set_duration_secs("review", start);
+                rec.log(CASE_LANE, &rerun::StateChange::single(title.clone()))
+                    .map_err(rerun_error)?;
+                let details = format!(
+                    "## {title}\n\n- time in the recording: {:.2} s\n- class: {}, zone {} (location {}), route {} -> {}\n- maneuver: true {}, predicted {}\n- speed {:.1} m/s, {} neighbours\n- {}: {}\n- FDE {} m (baseline {} m), ADE {} m, minFDE {} m, NLL {}\n",
+                    case.time_s,
+                    case.class.as_str(),
+                    case.zone,
+                    case.zone_location_class,
+                    case.entry_arm,
+                    case.exit_arm,
+                    maneuver_name(case.true_location, case.true_acceleration),
+                    predicted_name(case),
+                    case.speed_mps,
+                    case.neighbours,
+                    options.metric.name(),
+                    fmt(options.metric.of(case)),
+                    fmt(case.errors.fde_m),
+                    fmt(case.baseline_errors.fde_m),
+                    fmt(case.errors.ade_m),
+                    fmt(case.errors.min_fde_m),
+                    fmt(case.nll),
+                );
+                rec.log(CASE_DETAILS, &rerun::TextDocument::from_markdown(details))
+                    .map_err(rerun_error)?;
+                // The case's prediction and truth stay drawn over its whole span: the road
+                // users move through them, and the ring marks where the ego is at t.
+                let mut drawing = Drawing::default();
+                let mut measure = Measure::new(predictor, options.baseline);
+                let ctx = Context {
+                    recording: &recording,
+                    labels: track_labels,
+                    site: &input.site,
+                };
+                for (&s, &(batch, bi)) in p.kept.iter().zip(&p.at) {
+                    let prediction = &p.batches[batch];
+                    let measured = measure.add(&ctx, &p.set, s, prediction, bi);
+                    drawing.add(predictor, &p.set, s, prediction, bi, &measured, 3);
+                    let pose = p.set.meta[s].pose;
+                    let ring: Vec<[f64; 2]> = (0..=32)
+                        .map(|q| {
+                            let t = f64::from(q) / 32.0 * std::f64::consts::TAU;
+                            [pose[0] + 4.0 * t.cos(), pose[1] + 4.0 * t.sin()]
+                        })
+                        .collect();
+                    viz::log_paths(
+                        &rec,
+                        &entity,
+                        &[ring],
+                        &[viz::color([230, 30, 30], 255)],
+                        0.25,
+                        Some(vec![format!("#{}", rank + 1)]),
+                    )?;
+                }
+                drawing.log(&rec)?;
+                rec.log(CASE_PHASE, &rerun::StateChange::single("before t"))
+                    .map_err(rerun_error)?;
+                let by_frame = recording.rows_by_frame();
+                for frame in a..=b {
+                    rec.set_duration_secs("review", at(frame));
+                    if frame == case.frame {
+                        rec.log(CASE_PHASE, &rerun::StateChange::single("t: predicted"))
+                            .map_err(rerun_error)?;
+                    }
+                    let rows: &[usize] = by_frame.get(frame as usize).map_or(&[], Vec::as_slice);
+                    log_road_users(&rec, &recording, rows)?;
+                }
+                // Clear the case before the next one starts.
+                rec.set_duration_secs("review", at(b) + GAP_S / 2.0);
+                for clear in [
+                    entity.as_str(),
+                    "world/prediction",
+                    viz::TRUTH,
+                    viz::AGENTS,
+                    viz::HISTORY,
+                ] {
+                    rec.log(clear, &rerun::Clear::recursive())
+                        .map_err(rerun_error)?;
+                }
+                for lane in [CASE_LANE, CASE_PHASE] {
+                    rec.log(lane, &rerun::StateChange::single(""))
+                        .map_err(rerun_error)?;
+                }
+                let _ = writeln!(
+                    list,
+                    "| [{}](recording://{entity}) | {} | {} | {} | {} | {} -> {} | {:.0}-{:.0} |",
+                    title,
+                    case.track_id,
+                    case.frame,
+                    fmt(case.errors.fde_m),
+                    fmt(case.baseline_errors.fde_m),
+                    maneuver_name(case.true_location, case.true_acceleration),
+                    predicted_name(case),
+                    start,
+                    at(b)
+                );
+            }
+            viz::log_report(&rec, CASE_LIST, &list)?;
+            rec.flush_blocking().map_err(rerun_error)?;
+            Ok::<_, TriageError>(())
+        },
+        io_error(path),
+    )
+}
+
+fn fmt(v: f64) -> String {
+    if v.is_finite() {
+        format!("{v:.2}")
+    } else {
+        "-".to_string()
+    }
+}
