@@ -1,5 +1,5 @@
 //! `roundview demo`: the embedded recording, converted to MCAP, replayed through the shipped
-//! model into a Rerun recording.
+//! model into a Rerun recording, and its failure cases triaged.
 
 use std::path::PathBuf;
 
@@ -14,7 +14,7 @@ use crate::round::{read_recording, resolve_recordings};
 /// Arguments of `roundview demo`.
 #[derive(Debug, Args)]
 pub struct DemoArgs {
-    /// Output folder for demo.mcap, demo.rrd and demo.json.
+    /// Output folder for demo.mcap, demo.rrd, demo.json and the triage (triage/).
     #[arg(long, short, default_value = "out/demo")]
     pub out: PathBuf,
     /// A model directory (default: the shipped 3D-A model).
@@ -53,5 +53,12 @@ pub fn run(args: DemoArgs, progress: bool) -> anyhow::Result<()> {
         &args.out.join("demo.rrd"),
         progress,
     )?;
-    Ok(())
+    super::triage::run_triage(
+        &[super::triage::open_input(&mcap)?],
+        &predictor,
+        &crate::triage::TriageOptions::default(),
+        &args.out.join("triage"),
+        progress,
+        false,
+    )
 }

@@ -39,7 +39,7 @@ pub struct Cli {
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// The main job on the embedded default: convert the embedded recording, replay it through
-    /// the shipped model into a Rerun recording, print the RMSE table.
+    /// the shipped model into a Rerun recording, print the RMSE table, triage its failures.
     Demo(demo::DemoArgs),
     /// Replay an MCAP recording through a trained predictor into a Rerun recording (.rrd).
     Replay(replay::ReplayArgs),

@@ -96,7 +96,7 @@ fn mcap_files(inputs: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
     Ok(out)
 }
 
-fn open_input(path: &Path) -> anyhow::Result<Input> {
+pub(crate) fn open_input(path: &Path) -> anyhow::Result<Input> {
     let bag = Bag::open(path).with_context(|| format!("failed to open {}", path.display()))?;
     let site = match bag
         .site_toml()
@@ -140,15 +140,15 @@ pub fn run(args: TriageArgs, progress: bool) -> anyhow::Result<()> {
         csv: args.csv,
         context_s: args.context_s,
     };
-    let started = Instant::now();
-    let bar = super::progress_bar(progress, "predicting");
-    let mut report_progress = |done: u64, total: u64| {
-        if let Some(bar) = &bar {
-            bar.set_length(total);
-            bar.set_position(done);
-        }
-    };
     if let Some(models) = &args.compare {
+        let started = Instant::now();
+        let bar = super::progress_bar(progress, "comparing");
+        let mut report_progress = |done: u64, total: u64| {
+            if let Some(bar) = &bar {
+                bar.set_length(total);
+                bar.set_position(done);
+            }
+        };
         let (a, b) = (load(&models[0])?, load(&models[1])?);
         let names = [
             format!("{} ({})", a.config.variant.name(), models[0].display()),
@@ -185,14 +185,28 @@ pub fn run(args: TriageArgs, progress: bool) -> anyhow::Result<()> {
         .clone()
         .unwrap_or_else(super::replay::default_model);
     let predictor = load(&model)?;
-    let report = crate::triage::triage(
-        &inputs,
-        &predictor,
-        &options,
-        &args.output,
-        &mut report_progress,
-    )
-    .context("triage failed")?;
+    run_triage(&inputs, &predictor, &options, &args.output, progress, true)
+}
+
+/// Triages, prints the figures (when `figures`), the five worst cases and the files written.
+pub(crate) fn run_triage(
+    inputs: &[Input],
+    predictor: &Predictor,
+    options: &TriageOptions,
+    output: &Path,
+    progress: bool,
+    figures: bool,
+) -> anyhow::Result<()> {
+    let started = Instant::now();
+    let bar = super::progress_bar(progress, "triaging");
+    let mut report_progress = |done: u64, total: u64| {
+        if let Some(bar) = &bar {
+            bar.set_length(total);
+            bar.set_position(done);
+        }
+    };
+    let report = crate::triage::triage(inputs, predictor, options, output, &mut report_progress)
+        .context("triage failed")?;
     if let Some(bar) = bar {
         bar.finish_and_clear();
     }
@@ -204,7 +218,11 @@ pub fn run(args: TriageArgs, progress: bool) -> anyhow::Result<()> {
         report.predictions,
         report.selected.len(),
         options.filter.describe(),
-        table(&report.figures),
+        if figures {
+            table(&report.figures)
+        } else {
+            String::new()
+        },
         options.metric.name()
     );
     text.push_str("  rank  rec  track  frame   value    FDE  baseline\n");

@@ -211,7 +211,18 @@ fn the_demo_replays_the_embedded_recording_through_the_shipped_model() {
         "{stdout}"
     );
     assert!(stdout.contains("open it with: rerun"), "{stdout}");
-    for file in ["demo.mcap", "demo.rrd", "demo.json"] {
+    assert!(
+        stdout.contains("triaged 1 recording(s) with 3D-A"),
+        "{stdout}"
+    );
+    for file in [
+        "demo.mcap",
+        "demo.rrd",
+        "demo.json",
+        "triage/report.md",
+        "triage/worst.rrd",
+        "triage/metrics.parquet",
+    ] {
         assert!(out.join(file).is_file(), "{file} missing");
     }
     let figures: Value =
