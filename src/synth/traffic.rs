@@ -413,13 +413,16 @@ impl<'a> Simulation<'a> {
     fn spawn_pending(&mut self) {
         for arm in 0..self.pending.len() {
             let mut kept = Vec::new();
+            // One vehicle per arm and step: two spawned together would stand on one spot.
+            let mut spawned = false;
             for mut vehicle in std::mem::take(&mut self.pending[arm]) {
                 let path = self.path(vehicle.kind);
                 let leader = self.leader_on(path, 0.0, &vehicle, None, 60.0);
                 let needed = vehicle.driver.jam_m + 1.0;
                 let clear = leader.as_ref().is_none_or(|l| l.gap_m > needed);
                 let pending_ahead = !kept.is_empty();
-                if clear && !pending_ahead {
+                if clear && !pending_ahead && !spawned {
+                    spawned = true;
                     let free = vehicle.desired_mps[0];
                     // Enter the view at a speed that keeps the desired headway to the leader.
                     vehicle.v_mps = match leader {
@@ -483,11 +486,9 @@ impl<'a> Simulation<'a> {
             if i_walk && pedestrian {
                 continue;
             }
-            // A pedestrian who waits at the kerb is no obstacle; one on the crossing is, with a
-            // wide berth.
-            if pedestrian && !other.committed {
-                continue;
-            }
+            // A pedestrian on the crossing is an obstacle with a wide berth; one who waits at
+            // the kerb only when standing in my lane.
+            let waiting = pedestrian && !other.committed;
             let (s_other, lateral) =
                 path.project(other_pose.x_m, other_pose.y_m, s_m, s_m + range_m + 5.0);
             if s_other <= s_m {
@@ -498,7 +499,9 @@ impl<'a> Simulation<'a> {
             let (rs, rc) = relative.sin_cos();
             let across = (other.length_m / 2.0 * rs).abs() + (other.width_m / 2.0 * rc).abs();
             let along_extent = (other.length_m / 2.0 * rc).abs() + (other.width_m / 2.0 * rs).abs();
-            let margin = if pedestrian {
+            let margin = if waiting {
+                0.2
+            } else if pedestrian {
                 2.2
             } else if i_walk {
                 0.8
@@ -627,10 +630,20 @@ impl<'a> Simulation<'a> {
         let gap_s = match merge.stream {
             Stream::OuterLane { .. } if me.waiting_s > 5.0 => 0.6,
             Stream::OuterLane { .. } => 1.2,
-            Stream::ExitLane { .. } => 2.5,
+            Stream::ExitLane { .. } => 1.5,
         };
         let ring = &self.site.ring;
         let boundary_m = ring.inner_radius_m + ring.lane_width_m;
+        // When the driver reaches the merge point, accelerating from its speed.
+        let my_arrival_s = {
+            let Kind::Vehicle { route } = me.kind else {
+                return true;
+            };
+            let here = self.net.routes[route].path.pose_at(me.s_m);
+            let d = (merge.point_m[0] - here.x_m).hypot(merge.point_m[1] - here.y_m);
+            let (v, a) = (me.v_mps, me.driver.a_max.max(0.1));
+            ((v * v + 2.0 * a * d).sqrt() - v) / a
+        };
         for (j, other) in self.agents.iter().enumerate() {
             let Kind::Vehicle { route } = other.kind else {
                 continue;
@@ -658,15 +671,18 @@ impl<'a> Simulation<'a> {
                     }
                 }
                 Stream::ExitLane { arm } => {
-                    if o.bypass || o.exit_arm != arm || other.s_m < o.ring_exit_s_m - 10.0 {
+                    // Everyone who leaves the ring by this arm soon, not only those already
+                    // out: a circulating vehicle can reach the merge point before the driver.
+                    if o.bypass || o.exit_arm != arm || other.s_m < o.ring_exit_s_m - 30.0 {
                         continue;
                     }
                     let (dx, dy) = (merge.point_m[0] - pose.x_m, merge.point_m[1] - pose.y_m);
                     let distance = dx.hypot(dy);
                     let (hs, hc) = pose.heading_rad.sin_cos();
                     let upstream = dx * hc + dy * hs > 0.0;
+                    // The other must reach the merge point a gap after the driver does.
                     if distance < other.length_m / 2.0 + 5.0
-                        || (upstream && distance / other.v_mps.max(0.1) < gap_s)
+                        || (upstream && distance / other.v_mps.max(0.1) < my_arrival_s + gap_s)
                     {
                         return false;
                     }
