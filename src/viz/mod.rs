@@ -13,8 +13,8 @@ use rerun::{
     AnnotationContext, EncodedImage, LineStrips2D, RecordingStream, Scalars, TextDocument,
     Transform3D,
     blueprint::{
-        BarChartView, Blueprint, Horizontal, Spatial2DView, TextDocumentView, TimeSeriesView,
-        Vertical,
+        BarChartView, Blueprint, BlueprintPanel, Horizontal, SelectionPanel, Spatial2DView,
+        TextDocumentView, TimeSeriesView, Vertical, components::PanelState,
     },
 };
 
@@ -330,7 +330,12 @@ pub fn send_blueprint(rec: &RecordingStream) -> Result<(), VizError> {
     let side = Vertical::new([rmse.into(), maneuvers.into(), report.into()])
         .with_row_shares([0.4, 0.25, 0.35]);
     let root = Horizontal::new([top.into(), side.into()]).with_column_shares([0.68, 0.32]);
-    activate(rec, Blueprint::new(root))
+    activate(
+        rec,
+        Blueprint::new(root)
+            .with_blueprint_panel(BlueprintPanel::from_state(PanelState::Collapsed))
+            .with_selection_panel(SelectionPanel::from_state(PanelState::Collapsed)),
+    )
 }
 
 /// Sends a layout as the recording's active and default blueprint.
