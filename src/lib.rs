@@ -20,3 +20,8 @@ pub mod summary;
 pub mod synth;
 pub mod triage;
 pub mod viz;
+
+/// mimalloc keeps freed memory for reuse: the predictor allocates and frees tensors of a few
+/// megabytes at every step, which glibc's malloc returns to the kernel and page-faults back.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;

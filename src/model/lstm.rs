@@ -1,11 +1,14 @@
 //! An LSTM layer for short sequences: the input projection of every step is one matmul
-//! (or computed once when the input is the same at every step, as in the decoder), the four
-//! gates of a step come from one fused matmul, and one sigmoid covers three of them.
+//! (or computed once when the input is the same at every step, as in the decoder), and the
+//! recurrence of the whole sequence is one fused operation with its own backward pass
+//! (`recurrence.rs`).
 //! Weight names follow PyTorch's (`weight_ih`, `weight_hh`, `bias_ih`, `bias_hh`; gates i, f,
 //! g, o).
 
-use candle_core::{D, Module, Result, Tensor};
-use candle_nn::{Init, VarBuilder, ops::sigmoid};
+use candle_core::{Module, Result, Tensor};
+use candle_nn::{Init, VarBuilder};
+
+use super::recurrence::Recurrence;
 
 /// One LSTM layer.
 #[derive(Debug, Clone)]
@@ -46,59 +49,61 @@ impl Lstm {
             .broadcast_add(&(&self.bias_ih + &self.bias_hh)?)
     }
 
-    fn step(
-        &self,
-        projected: &Tensor,
-        weight_hh: &Tensor,
-        state: Option<(Tensor, Tensor)>,
-    ) -> Result<(Tensor, Tensor)> {
-        let h = self.hidden;
-        let gates = match &state {
-            Some((hidden, _)) => (projected + hidden.matmul(weight_hh)?)?,
-            None => projected.clone(),
-        };
-        let act = sigmoid(&gates)?;
-        let i = act.narrow(D::Minus1, 0, h)?;
-        let f = act.narrow(D::Minus1, h, h)?;
-        let o = act.narrow(D::Minus1, 3 * h, h)?;
-        let g = gates.narrow(D::Minus1, 2 * h, h)?.tanh()?;
-        let c = match &state {
-            Some((_, cell)) => ((f * cell)? + (i * g)?)?,
-            None => (i * g)?,
-        };
-        let hidden = (o * c.tanh()?)?;
-        Ok((hidden, c))
+    /// The recurrent weight (hidden, 4 hidden) as the recurrence reads it.
+    fn recurrent_weight(&self) -> Result<Tensor> {
+        self.weight_hh_t.contiguous()
     }
 
     /// Runs a sequence (B, T, input) from a zero state and returns the final hidden state
     /// (B, hidden).
     pub fn last_hidden(&self, x: &Tensor) -> Result<Tensor> {
         let (b, t, input) = x.dims3()?;
+        if t == 0 {
+            return Tensor::zeros((b, self.hidden), x.dtype(), x.device());
+        }
         let projected =
             self.project(&x.reshape((b * t, input))?)?
                 .reshape((b, t, 4 * self.hidden))?;
-        let weight_hh = self.weight_hh_t.contiguous()?;
-        let mut state = None;
-        for step in 0..t {
-            let p = projected.narrow(1, step, 1)?.squeeze(1)?;
-            state = Some(self.step(&p, &weight_hh, state)?);
-        }
-        match state {
-            Some((hidden, _)) => Ok(hidden),
-            None => Tensor::zeros((b, self.hidden), x.dtype(), x.device()),
-        }
+        let hidden = projected.apply_op2(&self.recurrent_weight()?, Recurrence { steps: t })?;
+        hidden.narrow(1, t - 1, 1)?.squeeze(1)
     }
 
     /// Runs `steps` steps whose input projection is the same at every step (M, 4 hidden) and
     /// returns every hidden state (M, steps, hidden).
     pub fn unroll_constant(&self, projected: &Tensor, steps: usize) -> Result<Tensor> {
-        let weight_hh = self.weight_hh_t.contiguous()?;
-        let mut state = None;
-        let mut outputs = Vec::with_capacity(steps);
-        for _ in 0..steps {
-            let next = self.step(projected, &weight_hh, state)?;
-            outputs.push(next.0.clone());
-            state = Some(next);
+        let projected = projected.unsqueeze(1)?.contiguous()?;
+        projected.apply_op2(&self.recurrent_weight()?, Recurrence { steps })
+    }
+
+    /// The same recurrence step by step with candle's own operations (the reference the
+    /// fused recurrence is tested against).
+    #[cfg(test)]
+    pub(crate) fn unroll_reference(&self, projected: &Tensor) -> Result<Tensor> {
+        use candle_core::D;
+        use candle_nn::ops::sigmoid;
+        let (_, t, _) = projected.dims3()?;
+        let h = self.hidden;
+        let weight_hh = self.recurrent_weight()?;
+        let mut state: Option<(Tensor, Tensor)> = None;
+        let mut outputs = Vec::with_capacity(t);
+        for step in 0..t {
+            let p = projected.narrow(1, step, 1)?.squeeze(1)?;
+            let gates = match &state {
+                Some((hidden, _)) => (p + hidden.matmul(&weight_hh)?)?,
+                None => p,
+            };
+            let act = sigmoid(&gates)?;
+            let i = act.narrow(D::Minus1, 0, h)?;
+            let f = act.narrow(D::Minus1, h, h)?;
+            let o = act.narrow(D::Minus1, 3 * h, h)?;
+            let g = gates.narrow(D::Minus1, 2 * h, h)?.tanh()?;
+            let c = match &state {
+                Some((_, cell)) => ((f * cell)? + (i * g)?)?,
+                None => (i * g)?,
+            };
+            let hidden = (o * c.tanh()?)?;
+            outputs.push(hidden.clone());
+            state = Some((hidden, c));
         }
         Tensor::stack(&outputs, 1)
     }

@@ -8,6 +8,7 @@ mod lstm;
 mod net;
 mod physics;
 mod predictor;
+mod recurrence;
 mod train;
 
 #[cfg(test)]

@@ -137,3 +137,115 @@ fn a_model_directory_with_a_missing_or_mismatched_file_is_a_clear_error() {
     let err = Predictor::load(dir.path()).err().unwrap().to_string();
     assert!(err.contains("anchors have the wrong shape"), "{err}");
 }
+
+/// A random LSTM and input; `constant` gives one projected input for every step.
+fn random_lstm(
+    rows: usize,
+    steps: usize,
+    hidden: usize,
+    constant: bool,
+) -> (lstm::Lstm, candle_core::Tensor, candle_nn::VarMap) {
+    let device = candle_core::Device::Cpu;
+    let vars = candle_nn::VarMap::new();
+    let vb = candle_nn::VarBuilder::from_varmap(&vars, candle_core::DType::F32, &device);
+    let layer = lstm::Lstm::new(5, hidden, vb).unwrap();
+    let x = candle_core::Tensor::randn(
+        0f32,
+        1.5,
+        (rows, if constant { 1 } else { steps }, 5),
+        &device,
+    )
+    .unwrap();
+    let (b, t, i) = x.dims3().unwrap();
+    let projected = layer
+        .project(&x.reshape((b * t, i)).unwrap())
+        .unwrap()
+        .reshape((b, t, 4 * hidden))
+        .unwrap();
+    (layer, projected, vars)
+}
+
+#[test]
+fn the_fused_recurrence_matches_candles_step_by_step_lstm_with_its_gradients() {
+    for (rows, steps, hidden, constant) in
+        [(7, 13, 32, false), (300, 25, 64, true), (1, 2, 8, false)]
+    {
+        let (layer, projected, vars) = random_lstm(rows, steps, hidden, constant);
+        let weight = layer_weight(&vars, "weight_hh");
+        let input_weight = layer_weight(&vars, "weight_ih");
+        let fused = if constant {
+            layer
+                .unroll_constant(&projected.squeeze(1).unwrap(), steps)
+                .unwrap()
+        } else {
+            projected
+                .apply_op2(
+                    &weight.t().unwrap().contiguous().unwrap(),
+                    recurrence::Recurrence { steps },
+                )
+                .unwrap()
+        };
+        let expanded = if constant {
+            projected.repeat((1, steps, 1)).unwrap()
+        } else {
+            projected.clone()
+        };
+        let reference = layer.unroll_reference(&expanded).unwrap();
+        let max_diff = (&fused - &reference)
+            .unwrap()
+            .abs()
+            .unwrap()
+            .max_all()
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap();
+        assert!(max_diff < 1e-5, "forward differs by {max_diff}");
+        // A loss that weighs every hidden state differently.
+        let weights = candle_core::Tensor::randn(0f32, 1.0, fused.shape(), fused.device()).unwrap();
+        let grads_of = |out: &candle_core::Tensor| {
+            let loss = (out * &weights).unwrap().sum_all().unwrap();
+            let grads = loss.backward().unwrap();
+            (
+                grads.get(&weight).unwrap().flatten_all().unwrap(),
+                // The input projection's gradient reaches its weight.
+                grads.get(&input_weight).unwrap().flatten_all().unwrap(),
+            )
+        };
+        let (gw_fused, gx_fused) = grads_of(&fused);
+        let (gw_ref, gx_ref) = grads_of(&reference);
+        for (a, b, what) in [
+            (&gw_fused, &gw_ref, "weight"),
+            (&gx_fused, &gx_ref, "input"),
+        ] {
+            let scale = b
+                .abs()
+                .unwrap()
+                .max_all()
+                .unwrap()
+                .to_scalar::<f32>()
+                .unwrap();
+            let diff = (a - b)
+                .unwrap()
+                .abs()
+                .unwrap()
+                .max_all()
+                .unwrap()
+                .to_scalar::<f32>()
+                .unwrap();
+            assert!(
+                diff <= 1e-4 * scale.max(1.0),
+                "{what} gradient differs by {diff} (scale {scale})"
+            );
+        }
+    }
+}
+
+fn layer_weight(vars: &candle_nn::VarMap, name: &str) -> candle_core::Tensor {
+    vars.data()
+        .lock()
+        .unwrap()
+        .get(name)
+        .unwrap()
+        .as_tensor()
+        .clone()
+}

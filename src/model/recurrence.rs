@@ -1,0 +1,499 @@
+//! The LSTM recurrence of a whole sequence as one candle operation with its own backward
+//! pass: one gemm per step for the recurrent term, the gate nonlinearities in loops the
+//! compiler vectorises, rows split over candle's thread pool (the rows of an LSTM are independent), and
+//! no tensor per step. The input projection is computed outside (one matmul for all steps,
+//! or once when the input is the same at every step, as in the decoder).
+//!
+//! Gates are laid out as PyTorch's: i, f, g, o, each `hidden` wide.
+
+use candle_core::{CpuStorage, CustomOp2, Layout, Result, Shape, Tensor};
+
+/// Rows below which one thread runs the whole recurrence.
+const ROWS_PER_THREAD: usize = 96;
+
+/// `c (m x n) (+)= a (m x k) * b (k x n)`, all row-major and dense.
+fn matmul(m: usize, n: usize, k: usize, a: &[f32], b: &[f32], c: &mut [f32], accumulate: bool) {
+    debug_assert!(a.len() >= m * k && b.len() >= k * n && c.len() >= m * n);
+    if m == 0 || n == 0 {
+        return;
+    }
+    // SAFETY: the slices hold m x k, k x n and m x n row-major elements (checked above in
+    // debug builds, guaranteed by every caller), so every index gemm forms is in bounds.
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            c.as_mut_ptr(),
+            1,
+            n as isize,
+            accumulate,
+            a.as_ptr(),
+            1,
+            k as isize,
+            b.as_ptr(),
+            1,
+            n as isize,
+            1.0,
+            1.0,
+            false,
+            false,
+            false,
+            gemm::Parallelism::None,
+        );
+    }
+}
+
+/// `c (m x n) += a^T * b` with a (k x m) and b (k x n) row-major.
+fn matmul_at_b(m: usize, n: usize, k: usize, a: &[f32], b: &[f32], c: &mut [f32]) {
+    if m == 0 || n == 0 || k == 0 {
+        return;
+    }
+    // SAFETY: a holds k x m, b k x n and c m x n elements; a is read transposed through its
+    // strides (column stride m, row stride 1).
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            c.as_mut_ptr(),
+            1,
+            n as isize,
+            true,
+            a.as_ptr(),
+            m as isize,
+            1,
+            b.as_ptr(),
+            1,
+            n as isize,
+            1.0,
+            1.0,
+            false,
+            false,
+            false,
+            gemm::Parallelism::None,
+        );
+    }
+}
+
+/// `c (m x n) = a (m x k) * b^T` with b (n x k) row-major.
+fn matmul_a_bt(m: usize, n: usize, k: usize, a: &[f32], b: &[f32], c: &mut [f32]) {
+    if m == 0 || n == 0 {
+        return;
+    }
+    // SAFETY: a holds m x k, b n x k and c m x n elements; b is read transposed.
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            c.as_mut_ptr(),
+            1,
+            n as isize,
+            false,
+            a.as_ptr(),
+            1,
+            k as isize,
+            b.as_ptr(),
+            k as isize,
+            1,
+            1.0,
+            1.0,
+            false,
+            false,
+            false,
+            gemm::Parallelism::None,
+        );
+    }
+}
+
+/// e^x for x in [-87, 88] (clamped outside), relative error below 3e-7 + 1.2e-7 |x|: 2^(x log2 e) split
+/// into a rounded integer power and a degree-6 polynomial, branch-free so that loops over it
+/// vectorise.
+#[inline(always)]
+fn exp(x: f32) -> f32 {
+    let x = x.clamp(-87.0, 88.0);
+    let t = x * std::f32::consts::LOG2_E;
+    // Round to nearest by adding 1.5 * 2^23: the sum's low mantissa bits then hold the
+    // rounded integer (no floor call and no float-to-int cast, which would not vectorise).
+    let magic = t + 12_582_912.0;
+    let k = magic.to_bits().wrapping_sub(0x4B40_0000);
+    let y = (t - (magic - 12_582_912.0)) * std::f32::consts::LN_2;
+    let p = 1.0
+        + y * (1.0
+            + y * (0.5
+                + y * (1.0 / 6.0 + y * (1.0 / 24.0 + y * (1.0 / 120.0 + y * (1.0 / 720.0))))));
+    p * f32::from_bits(k.wrapping_add(127) << 23)
+}
+
+#[inline(always)]
+fn sigmoid(x: f32) -> f32 {
+    1.0 / (1.0 + exp(-x))
+}
+
+#[inline(always)]
+fn tanh(x: f32) -> f32 {
+    1.0 - 2.0 / (exp(2.0 * x) + 1.0)
+}
+
+/// Gate activations of one row in place, adding the row's projected input first: sigmoid
+/// on i, f, o and tanh on g.
+#[inline(always)]
+fn activate(gates: &mut [f32], input: &[f32], hidden: usize) {
+    let (ifg, o) = gates.split_at_mut(3 * hidden);
+    let (i_f, g) = ifg.split_at_mut(2 * hidden);
+    let (in_if, rest) = input.split_at(2 * hidden);
+    let (in_g, in_o) = rest.split_at(hidden);
+    i_f.iter_mut()
+        .zip(in_if)
+        .for_each(|(v, x)| *v = sigmoid(*v + x));
+    g.iter_mut().zip(in_g).for_each(|(v, x)| *v = tanh(*v + x));
+    o.iter_mut()
+        .zip(in_o)
+        .for_each(|(v, x)| *v = sigmoid(*v + x));
+}
+
+/// Shapes of one recurrence.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Dims {
+    rows: usize,
+    steps: usize,
+    hidden: usize,
+    /// The projected input is the same at every step (one (rows, 4 hidden) slab).
+    constant: bool,
+}
+
+impl Dims {
+    fn input_at(&self, step: usize) -> usize {
+        if self.constant { 0 } else { step }
+    }
+
+    fn input_steps(&self) -> usize {
+        if self.constant { 1 } else { self.steps }
+    }
+}
+
+/// Rows run through the whole sequence together: their gates, cells and hidden states stay
+/// in the core's cache from step to step.
+const CHUNK_ROWS: usize = 64;
+
+/// What the forward pass of a chunk keeps per step for its backward pass: activated gates
+/// (i, f, g, o) and cell states, (steps, rows, 4 hidden) and (steps, rows, hidden).
+struct Trace {
+    gates: Vec<f32>,
+    cells: Vec<f32>,
+}
+
+/// Runs one chunk of rows through every step; writes its hidden states (rows, steps,
+/// hidden) into `out`. `input` is the chunk's projected input (rows, input steps, 4 hidden).
+fn forward_chunk(
+    d: Dims,
+    input: &[f32],
+    weight_t: &[f32],
+    out: &mut [f32],
+    mut trace: Option<&mut Trace>,
+) {
+    let (m, h) = (d.rows, d.hidden);
+    let g4 = 4 * h;
+    let mut gates = vec![0.0f32; m * g4];
+    let mut cell = vec![0.0f32; m * h];
+    let mut hidden = vec![0.0f32; m * h];
+    for t in 0..d.steps {
+        let at = d.input_at(t);
+        // The recurrent term (none from the zero state), then the input added in the
+        // activation pass.
+        if t > 0 {
+            matmul(m, g4, h, &hidden, weight_t, &mut gates, false);
+        }
+        for r in 0..m {
+            let src = &input[(r * d.input_steps() + at) * g4..][..g4];
+            let g = &mut gates[r * g4..(r + 1) * g4];
+            activate(g, src, h);
+            let g = &gates[r * g4..(r + 1) * g4];
+            let (i, f, gg, o) = (&g[..h], &g[h..2 * h], &g[2 * h..3 * h], &g[3 * h..]);
+            let c = &mut cell[r * h..(r + 1) * h];
+            let hr = &mut hidden[r * h..(r + 1) * h];
+            for k in 0..h {
+                c[k] = f[k] * c[k] + i[k] * gg[k];
+                hr[k] = o[k] * tanh(c[k]);
+            }
+            out[(r * d.steps + t) * h..][..h].copy_from_slice(hr);
+        }
+        if let Some(trace) = trace.as_deref_mut() {
+            trace.gates[t * m * g4..(t + 1) * m * g4].copy_from_slice(&gates);
+            trace.cells[t * m * h..(t + 1) * m * h].copy_from_slice(&cell);
+        }
+    }
+}
+
+/// The chunks of a block of `rows` rows.
+fn chunks(rows: usize) -> impl Iterator<Item = std::ops::Range<usize>> {
+    (0..rows)
+        .step_by(CHUNK_ROWS)
+        .map(move |a| a..(a + CHUNK_ROWS).min(rows))
+}
+
+/// Runs a block of rows, chunk by chunk.
+fn forward_block(d: Dims, input: &[f32], weight_t: &[f32], out: &mut [f32]) {
+    let (h, g4, ti) = (d.hidden, 4 * d.hidden, d.input_steps());
+    for c in chunks(d.rows) {
+        let chunk = Dims { rows: c.len(), ..d };
+        forward_chunk(
+            chunk,
+            &input[c.start * ti * g4..c.end * ti * g4],
+            weight_t,
+            &mut out[c.start * d.steps * h..c.end * d.steps * h],
+            None,
+        );
+    }
+}
+
+/// Backward pass of one chunk of rows: from the gradient of every hidden state, the
+/// gradients of the projected input (same layout as the input) and, added into
+/// `grad_weight`, of the recurrent weight (hidden, 4 hidden). The forward pass is run again
+/// to trace the chunk.
+fn backward_chunk(
+    d: Dims,
+    input: &[f32],
+    weight_t: &[f32],
+    grad_out: &[f32],
+    grad_input: &mut [f32],
+    grad_weight: &mut [f32],
+) {
+    let (m, h) = (d.rows, d.hidden);
+    let g4 = 4 * h;
+    let mut out = vec![0.0f32; m * d.steps * h];
+    let mut trace = Trace {
+        gates: vec![0.0; d.steps * m * g4],
+        cells: vec![0.0; d.steps * m * h],
+    };
+    forward_chunk(d, input, weight_t, &mut out, Some(&mut trace));
+    let mut dh_next = vec![0.0f32; m * h];
+    let mut dc = vec![0.0f32; m * h];
+    let mut dgates = vec![0.0f32; m * g4];
+    let mut h_prev = vec![0.0f32; m * h];
+    for t in (0..d.steps).rev() {
+        let gates = &trace.gates[t * m * g4..(t + 1) * m * g4];
+        let cells = &trace.cells[t * m * h..(t + 1) * m * h];
+        for r in 0..m {
+            let g = &gates[r * g4..(r + 1) * g4];
+            let (i, f, gg, o) = (&g[..h], &g[h..2 * h], &g[2 * h..3 * h], &g[3 * h..]);
+            let dg = &mut dgates[r * g4..(r + 1) * g4];
+            for k in 0..h {
+                let dh = grad_out[(r * d.steps + t) * h + k] + dh_next[r * h + k];
+                let c = cells[r * h + k];
+                let c_prev = if t > 0 {
+                    trace.cells[(t - 1) * m * h + r * h + k]
+                } else {
+                    0.0
+                };
+                let tc = tanh(c);
+                let dcell = dh * o[k] * (1.0 - tc * tc) + dc[r * h + k];
+                dg[k] = dcell * gg[k] * i[k] * (1.0 - i[k]);
+                dg[h + k] = dcell * c_prev * f[k] * (1.0 - f[k]);
+                dg[2 * h + k] = dcell * i[k] * (1.0 - gg[k] * gg[k]);
+                dg[3 * h + k] = dh * tc * o[k] * (1.0 - o[k]);
+                dc[r * h + k] = dcell * f[k];
+            }
+            let at = d.input_at(t);
+            let dst = &mut grad_input[(r * d.input_steps() + at) * g4..][..g4];
+            if d.constant {
+                dst.iter_mut().zip(dg.iter()).for_each(|(a, b)| *a += b);
+            } else {
+                dst.copy_from_slice(dg);
+            }
+        }
+        if t > 0 {
+            for r in 0..m {
+                h_prev[r * h..(r + 1) * h].copy_from_slice(&out[(r * d.steps + t - 1) * h..][..h]);
+            }
+            // dW += h_{t-1}^T dgates; dh_{t-1} = dgates W^T.
+            matmul_at_b(h, g4, m, &h_prev, &dgates, grad_weight);
+            matmul_a_bt(m, h, g4, &dgates, weight_t, &mut dh_next);
+        }
+    }
+}
+
+/// Backward pass of a block of rows, chunk by chunk.
+fn backward_block(
+    d: Dims,
+    input: &[f32],
+    weight_t: &[f32],
+    grad_out: &[f32],
+    grad_input: &mut [f32],
+    grad_weight: &mut [f32],
+) {
+    let (h, g4, ti) = (d.hidden, 4 * d.hidden, d.input_steps());
+    for c in chunks(d.rows) {
+        let chunk = Dims { rows: c.len(), ..d };
+        backward_chunk(
+            chunk,
+            &input[c.start * ti * g4..c.end * ti * g4],
+            weight_t,
+            &grad_out[c.start * d.steps * h..c.end * d.steps * h],
+            &mut grad_input[c.start * ti * g4..c.end * ti * g4],
+            grad_weight,
+        );
+    }
+}
+
+/// Splits `rows` into blocks for the available threads.
+fn blocks(rows: usize) -> Vec<std::ops::Range<usize>> {
+    let threads = rayon::current_num_threads();
+    let n = (rows / ROWS_PER_THREAD).clamp(1, threads);
+    let per = rows.div_ceil(n);
+    (0..n)
+        .map(|k| k * per..((k + 1) * per).min(rows))
+        .filter(|r| !r.is_empty())
+        .collect()
+}
+
+/// The recurrence as a candle operation: (projected input (rows, T or 1, 4 hidden), the
+/// recurrent weight transposed (hidden, 4 hidden)) -> every hidden state (rows, steps,
+/// hidden), from a zero state.
+#[derive(Debug, Clone, Copy)]
+pub struct Recurrence {
+    /// Steps to run.
+    pub steps: usize,
+}
+
+fn contiguous_f32<'a>(storage: &'a CpuStorage, layout: &Layout, what: &str) -> Result<&'a [f32]> {
+    let CpuStorage::F32(data) = storage else {
+        candle_core::bail!("lstm recurrence: {what} must be f32");
+    };
+    match layout.contiguous_offsets() {
+        Some((a, b)) => Ok(&data[a..b]),
+        None => candle_core::bail!("lstm recurrence: {what} must be contiguous"),
+    }
+}
+
+impl Recurrence {
+    fn dims(&self, input: &Shape, weight: &Shape) -> Result<Dims> {
+        let (rows, input_steps, g4) = input.dims3()?;
+        let (hidden, g4w) = weight.dims2()?;
+        if g4 != 4 * hidden || g4w != g4 {
+            candle_core::bail!(
+                "lstm recurrence: input {input:?} and recurrent weight {weight:?} do not fit"
+            );
+        }
+        if input_steps != 1 && input_steps != self.steps {
+            candle_core::bail!(
+                "lstm recurrence: {input_steps} input steps for a sequence of {}",
+                self.steps
+            );
+        }
+        Ok(Dims {
+            rows,
+            steps: self.steps,
+            hidden,
+            constant: input_steps == 1,
+        })
+    }
+}
+
+impl CustomOp2 for Recurrence {
+    fn name(&self) -> &'static str {
+        "lstm-recurrence"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+    ) -> Result<(CpuStorage, Shape)> {
+        let d = self.dims(l1.shape(), l2.shape())?;
+        let input = contiguous_f32(s1, l1, "the projected input")?;
+        let weight = contiguous_f32(s2, l2, "the recurrent weight")?;
+        let (h, g4, ti) = (d.hidden, 4 * d.hidden, d.input_steps());
+        let mut out = vec![0.0f32; d.rows * d.steps * h];
+        let parts = blocks(d.rows);
+        rayon::scope(|scope| {
+            let mut rest = out.as_mut_slice();
+            for part in &parts {
+                let (mine, tail) = rest.split_at_mut(part.len() * d.steps * h);
+                rest = tail;
+                let block = Dims {
+                    rows: part.len(),
+                    ..d
+                };
+                let input = &input[part.start * ti * g4..part.end * ti * g4];
+                scope.spawn(move |_| forward_block(block, input, weight, mine));
+            }
+        });
+        Ok((
+            CpuStorage::F32(out),
+            Shape::from((d.rows, d.steps, d.hidden)),
+        ))
+    }
+
+    fn bwd(
+        &self,
+        input: &Tensor,
+        weight: &Tensor,
+        _res: &Tensor,
+        grad_res: &Tensor,
+    ) -> Result<(Option<Tensor>, Option<Tensor>)> {
+        let d = self.dims(input.shape(), weight.shape())?;
+        let (h, g4, ti) = (d.hidden, 4 * d.hidden, d.input_steps());
+        let x = input.flatten_all()?.to_vec1::<f32>()?;
+        let w = weight.flatten_all()?.to_vec1::<f32>()?;
+        let dy = grad_res.contiguous()?.flatten_all()?.to_vec1::<f32>()?;
+        let mut dx = vec![0.0f32; x.len()];
+        let parts = blocks(d.rows);
+        let mut dws: Vec<Vec<f32>> = vec![vec![0.0f32; h * g4]; parts.len()];
+        rayon::scope(|scope| {
+            let mut rest = dx.as_mut_slice();
+            for (part, dw) in parts.iter().zip(dws.iter_mut()) {
+                let (mine, tail) = rest.split_at_mut(part.len() * ti * g4);
+                rest = tail;
+                let block = Dims {
+                    rows: part.len(),
+                    ..d
+                };
+                let x = &x[part.start * ti * g4..part.end * ti * g4];
+                let dy = &dy[part.start * d.steps * h..part.end * d.steps * h];
+                let w = &w;
+                scope.spawn(move |_| backward_block(block, x, w, dy, mine, dw));
+            }
+        });
+        let mut dw = vec![0.0f32; h * g4];
+        for part in &dws {
+            dw.iter_mut().zip(part).for_each(|(a, b)| *a += b);
+        }
+        Ok((
+            Some(Tensor::from_vec(dx, input.shape(), input.device())?),
+            Some(Tensor::from_vec(dw, weight.shape(), weight.device())?),
+        ))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_fast_exp_is_accurate_over_the_range_the_gates_use() {
+        for k in -2000..=2000 {
+            let x = k as f32 * 0.02;
+            let (a, b) = (exp(x), x.exp());
+            // f32 range reduction costs up to about 1e-7 |x| of relative error.
+            let bound = 3e-7 + 1.2e-7 * x.abs();
+            assert!(((a - b) / b).abs() < bound, "exp({x}) = {a}, expected {b}");
+            assert!((sigmoid(x) - 1.0 / (1.0 + (-x).exp())).abs() < 1e-6);
+            assert!((tanh(x) - x.tanh()).abs() < 1e-6, "tanh({x})");
+        }
+        assert_eq!(tanh(100.0), 1.0);
+        assert_eq!(tanh(-100.0), -1.0);
+    }
+
+    #[test]
+    fn blocks_cover_every_row_once() {
+        for rows in [0, 1, 95, 96, 97, 500, 3072] {
+            let b = blocks(rows);
+            assert_eq!(b.iter().map(|r| r.len()).sum::<usize>(), rows);
+            assert!(b.windows(2).all(|w| w[0].end == w[1].start));
+        }
+    }
+}
