@@ -25,15 +25,20 @@ fn convert(dir: &Path, name: &str) -> PathBuf {
     output
 }
 
-#[test]
-fn convert_then_export_reproduces_every_file_byte_for_byte() {
-    let recording = read_recording(
+/// The embedded recording as roundview reads it (what the MCAP checks compare against).
+fn embedded_recording() -> roundview::round::Recording {
+    read_recording(
         &DatasetFolder::open(&embedded())
             .unwrap()
             .recording(2)
             .unwrap(),
     )
-    .unwrap();
+    .unwrap()
+}
+
+#[test]
+fn convert_then_export_reproduces_every_file_byte_for_byte() {
+    let recording = embedded_recording();
     for class in AgentClass::ALL {
         assert!(
             recording.tracks_meta.iter().any(|t| t.class == class),
@@ -90,8 +95,9 @@ fn info_lists_channels_counts_and_metadata() {
     let dir = tempfile::tempdir().unwrap();
     let mcap = convert(dir.path(), "02.mcap");
     let stdout = run_ok(&["info", mcap.to_str().unwrap()]);
+    let tracks = embedded_recording().tracks_meta.len();
     for part in [
-        "recording 02 (location 0), 180.0 s at 25 Hz, 93 tracks",
+        format!("recording 02 (location 0), 180.0 s at 25 Hz, {tracks} tracks").as_str(),
         "/round/tracks              4501 msgs  roundview.TrackFrame (protobuf)",
         "/scene/road_users          4501 msgs  foxglove.SceneUpdate (protobuf)",
         "/poses/vehicles            4501 msgs  foxglove.PosesInFrame (protobuf)",
@@ -127,10 +133,11 @@ fn python_mcap_reads_and_decodes_every_message() {
     assert_eq!(seen["counts"]["/round/tracks_meta"], 1);
     assert_eq!(seen["counts"]["/tf"], 1);
     assert_eq!(seen["decoded"], 3 * 4501 + 3);
-    assert_eq!(seen["rows"], 49325);
-    assert_eq!(seen["scene_entities"], 49325);
+    let recording = embedded_recording();
+    assert_eq!(seen["rows"], recording.tracks.len());
+    assert_eq!(seen["scene_entities"], recording.tracks.len());
     assert_eq!(seen["scene_mismatches"], 0);
-    assert_eq!(seen["tracks_meta"]["tracks"], 93);
+    assert_eq!(seen["tracks_meta"]["tracks"], recording.tracks_meta.len());
     assert_eq!(
         seen["metadata"]["round.recording_meta"]["orthoPxToMeter"],
         "0.0101362"
