@@ -1,13 +1,13 @@
 #!/usr/bin/env bash
 # Trains the four shipped variants on the synthetic training set (tools/make_training_set.sh)
 # and evaluates them together. Each epoch sees at most MAX_SAMPLES training samples, drawn anew
-# every epoch (candle training here runs at about 500 samples/s; a full epoch of the 470k
-# training samples would take 16 minutes).
+# every epoch (training runs at about 2,000 samples/s here; the shipped models used 100,000, a
+# full epoch of the 475k training samples takes about 4 minutes).
 # The test-split figures use 20,000 (per model) and 30,000 (the table) evenly spaced test samples.
 # usage: [VARIANTS="3d-a 3d-m 3d 2d"] tools/train_models.sh DATASET_DIR [MAX_SAMPLES]
 set -euo pipefail
 data="${1:?usage: tools/train_models.sh DATASET_DIR [MAX_SAMPLES]}"
-max="${2:-40000}"
+max="${2:-100000}"
 cd "$(dirname "$0")/.."
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/roundview-target}"
 cargo build --release --quiet
