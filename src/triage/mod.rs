@@ -242,7 +242,7 @@ pub fn triage(
     let rrd = out_dir.join("worst.rrd");
     worst::write(inputs, predictor, &cases, &worst, options, &rrd)?;
     files.push(rrd);
-    let report = TriageReport {
+    let mut report = TriageReport {
         predictions: cases.len(),
         selected,
         figures: measured.figures,
@@ -251,8 +251,7 @@ pub fn triage(
         cases,
         files,
     };
-    let mut written = report::write(&report, inputs, &model, options, out_dir)?;
-    let mut report = report;
-    report.files.append(&mut written);
+    let written = report::write(&report, inputs, &model, options, out_dir)?;
+    report.files.extend(written);
     Ok(report)
 }
