@@ -51,7 +51,8 @@ fn cell(v: f64) -> String {
 }
 
 /// Compares `predictors` (A, B, with display names `names`) on `inputs`; writes
-/// `compare.md` and `compare.parquet` (or `.csv`) into `out_dir`.
+/// `compare.md`, `compare.parquet` (or `.csv`) and `a_worse.rrd` (the cases where A loses
+/// most against B, one per track, drawn with A's prediction) into `out_dir`.
 pub fn compare(
     inputs: &[Input],
     predictors: [&Predictor; 2],
@@ -111,7 +112,21 @@ pub fn compare(
     let md = markdown(&report, options, &diffs);
     crate::round::write_atomically(&md_path, md.as_bytes())
         .map_err(|e| io_error(&md_path)(std::io::Error::other(e.to_string())))?;
-    report.files = vec![md_path, table_path];
+    // The cases where A loses most, in a worst-case recording drawn with A's prediction.
+    let rrd = out_dir.join("a_worse.rrd");
+    let mut seen = std::collections::HashSet::new();
+    let top: Vec<usize> = report
+        .a_worse
+        .iter()
+        .map(|&p| report.pairs[p].0)
+        .filter(|&i| {
+            let c = &report.cases[0][i];
+            seen.insert((c.recording_id, c.track_id))
+        })
+        .take(options.top)
+        .collect();
+    super::worst::write(inputs, predictors[0], &report.cases[0], &top, options, &rrd)?;
+    report.files = vec![md_path, table_path, rrd];
     Ok(report)
 }
 

@@ -349,6 +349,12 @@ fn compare_lists_where_each_model_is_worse() {
         "1000",
     ]);
     assert!(stdout.contains("A worse on"), "{stdout}");
+    assert!(
+        std::fs::metadata(out.path().join("a_worse.rrd"))
+            .unwrap()
+            .len()
+            > 1000
+    );
     let md = std::fs::read_to_string(out.path().join("compare.md")).unwrap();
     assert!(md.contains("## Where A is worse than B") && md.contains("## Where B is worse than A"));
     let file = std::fs::File::open(out.path().join("compare.parquet")).unwrap();
