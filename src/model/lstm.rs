@@ -45,8 +45,10 @@ impl Lstm {
     pub fn project(&self, x: &Tensor) -> Result<Tensor> {
         // The biases are added here, not summed once at construction: the variables change
         // in place while training and when weights are loaded.
-        x.matmul(&self.weight_ih_t)?
-            .broadcast_add(&(&self.bias_ih + &self.bias_hh)?)
+        add_bias(
+            &x.matmul(&self.weight_ih_t)?,
+            &(&self.bias_ih + &self.bias_hh)?,
+        )
     }
 
     /// The recurrent weight (hidden, 4 hidden) as the recurrence reads it.
@@ -111,5 +113,34 @@ impl Lstm {
 
 /// A linear layer followed by leaky ReLU.
 pub fn linear_leaky(layer: &candle_nn::Linear, x: &Tensor, slope: f64) -> Result<Tensor> {
-    candle_nn::ops::leaky_relu(&layer.forward(x)?, slope)
+    candle_nn::ops::leaky_relu(&dense(layer, x)?, slope)
+}
+
+/// A linear layer over the last dimension of `x`, its bias added by [`add_bias`].
+pub fn dense(layer: &candle_nn::Linear, x: &Tensor) -> Result<Tensor> {
+    let Some(bias) = layer.bias() else {
+        return layer.forward(x);
+    };
+    let dims = x.dims().to_vec();
+    let features = dims[dims.len() - 1];
+    let rows = x.elem_count() / features.max(1);
+    let out = add_bias(
+        &x.reshape((rows, features))?.matmul(&layer.weight().t()?)?,
+        bias,
+    )?;
+    let mut shape = dims;
+    let last = shape.len() - 1;
+    shape[last] = out.dim(1)?;
+    out.reshape(shape)
+}
+
+/// `x` (N, C) plus `bias` (C) on every row. While gradients are tracked, as a rank-one
+/// matmul: its backward is a gemm, where `broadcast_add`'s is a strided sum over the rows that
+/// candle runs element by element; without them (inference) the plain broadcast is cheaper.
+pub fn add_bias(x: &Tensor, bias: &Tensor) -> Result<Tensor> {
+    if !(x.track_op() || bias.track_op()) {
+        return x.broadcast_add(bias);
+    }
+    let ones = Tensor::ones((x.dim(0)?, 1), x.dtype(), x.device())?;
+    x + ones.matmul(&bias.unsqueeze(0)?)?
 }

@@ -4,11 +4,11 @@
 //! LSTM decoder conditioned on the maneuvers that outputs a Gaussian per future step.
 //! Weight names mirror the module tree (`encoder.weight_ih`, `pool.bn.running_mean`, ...).
 
-use candle_core::{D, DType, Device, Module, Result, Tensor, Var};
+use candle_core::{D, DType, Device, Result, Tensor, Var};
 use candle_nn::{Linear, VarBuilder, VarMap, linear};
 
 use super::config::{PredictorConfig, Variant};
-use super::lstm::{Lstm, linear_leaky};
+use super::lstm::{Lstm, dense, linear_leaky};
 use crate::dataset::Batch;
 
 /// BatchNorm over features (N, C): batch statistics while training (and updating the running
@@ -180,10 +180,8 @@ impl Net {
         let pooling = self.config.model.pooling;
         let pooled = if n > 0 {
             let neighbours = hidden.narrow(0, b, n)?;
-            let poses = self.pose.forward(&batch.neighbour_pose.narrow(1, 0, d)?)?;
-            let features = self
-                .pool_fc
-                .forward(&Tensor::cat(&[&neighbours, &poses], 1)?)?;
+            let poses = dense(&self.pose, &batch.neighbour_pose.narrow(1, 0, d)?)?;
+            let features = dense(&self.pool_fc, &Tensor::cat(&[&neighbours, &poses], 1)?)?;
             let features = self.pool_bn.forward_t(&features, train)?.relu()?;
             // Features are >= 0 after the ReLU, so the zero row used for missing neighbours
             // never wins a max that has a real neighbour, and an ego with none gets zeros.
@@ -199,12 +197,12 @@ impl Net {
         let location_logits = self
             .location_head
             .as_ref()
-            .map(|h| h.forward(&context))
+            .map(|h| dense(h, &context))
             .transpose()?;
         let acceleration_logits = self
             .acceleration_head
             .as_ref()
-            .map(|h| h.forward(&context))
+            .map(|h| dense(h, &context))
             .transpose()?;
         Ok(Encoded {
             context,
@@ -223,7 +221,7 @@ impl Net {
         let steps = self.config.method.future_steps;
         let projected = self.decoder.project(&input)?;
         let hidden = self.decoder.unroll_constant(&projected, steps)?;
-        let out = self.output.forward(&hidden)?;
+        let out = dense(&self.output, &hidden)?;
         let d = self.config.variant.dims();
         Ok(Decoded {
             mean: out.narrow(D::Minus1, 0, d)?,
