@@ -144,6 +144,16 @@ pub(crate) fn progress_bar(enabled: bool, message: &str) -> Option<indicatif::Pr
     })
 }
 
+/// A progress callback (done, in all) that moves `bar`, when there is one.
+pub(crate) fn report_to(bar: &Option<indicatif::ProgressBar>) -> impl FnMut(u64, u64) + '_ {
+    move |done, total| {
+        if let Some(bar) = bar {
+            bar.set_length(total);
+            bar.set_position(done);
+        }
+    }
+}
+
 /// Writes text to stdout, reporting a closed pipe as an error the caller can recognise.
 pub(crate) fn print(text: &str) -> anyhow::Result<()> {
     let mut out = std::io::stdout().lock();

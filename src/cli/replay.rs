@@ -97,15 +97,10 @@ pub fn run_replay(
     };
     let started = Instant::now();
     let bar = super::progress_bar(progress, "replaying");
-    let mut report_progress = |done: u64, total: u64| {
-        if let Some(bar) = &bar {
-            bar.set_length(total);
-            bar.set_position(done);
-        }
-    };
+    let mut report_progress = super::report_to(&bar);
     let report = replay(bag, &site, predictor, options, output, &mut report_progress)
         .with_context(|| format!("failed to replay {}", bag.path().display()))?;
-    if let Some(bar) = bar {
+    if let Some(bar) = &bar {
         bar.finish_and_clear();
     }
     let json_path = output.with_extension("json");

@@ -143,12 +143,7 @@ pub fn run(args: TriageArgs, progress: bool) -> anyhow::Result<()> {
     if let Some(models) = &args.compare {
         let started = Instant::now();
         let bar = super::progress_bar(progress, "comparing");
-        let mut report_progress = |done: u64, total: u64| {
-            if let Some(bar) = &bar {
-                bar.set_length(total);
-                bar.set_position(done);
-            }
-        };
+        let mut report_progress = super::report_to(&bar);
         let (a, b) = (load(&models[0])?, load(&models[1])?);
         let names = [
             format!("{} ({})", a.config.variant.name(), models[0].display()),
@@ -163,7 +158,7 @@ pub fn run(args: TriageArgs, progress: bool) -> anyhow::Result<()> {
             &mut report_progress,
         )
         .context("failed to compare the models")?;
-        if let Some(bar) = bar {
+        if let Some(bar) = &bar {
             bar.finish_and_clear();
         }
         let mut text = format!(
@@ -199,15 +194,10 @@ pub(crate) fn run_triage(
 ) -> anyhow::Result<()> {
     let started = Instant::now();
     let bar = super::progress_bar(progress, "triaging");
-    let mut report_progress = |done: u64, total: u64| {
-        if let Some(bar) = &bar {
-            bar.set_length(total);
-            bar.set_position(done);
-        }
-    };
+    let mut report_progress = super::report_to(&bar);
     let report = crate::triage::triage(inputs, predictor, options, output, &mut report_progress)
         .context("triage failed")?;
-    if let Some(bar) = bar {
+    if let Some(bar) = &bar {
         bar.finish_and_clear();
     }
     let mut text = format!(

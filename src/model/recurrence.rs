@@ -11,14 +11,45 @@ use candle_core::{CpuStorage, CustomOp2, Layout, Result, Shape, Tensor};
 /// Rows below which one thread runs the whole recurrence.
 const ROWS_PER_THREAD: usize = 96;
 
-/// `c (m x n) (+)= a (m x k) * b (k x n)`, all row-major and dense.
-fn matmul(m: usize, n: usize, k: usize, a: &[f32], b: &[f32], c: &mut [f32], accumulate: bool) {
-    debug_assert!(a.len() >= m * k && b.len() >= k * n && c.len() >= m * n);
-    if m == 0 || n == 0 {
+/// How a matrix operand of [`gemm`] is read from its row-major storage.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Read {
+    /// As stored.
+    Plain,
+    /// Transposed.
+    Transposed,
+}
+
+/// `c (m x n) (+)= op(a) (m x k) * op(b) (k x n)` for dense row-major slices, where `op`
+/// transposes an operand stored the other way round (a as k x m, b as n x k).
+#[allow(clippy::too_many_arguments)]
+fn gemm(
+    (m, n, k): (usize, usize, usize),
+    a: &[f32],
+    a_read: Read,
+    b: &[f32],
+    b_read: Read,
+    c: &mut [f32],
+    accumulate: bool,
+) {
+    assert!(a.len() >= m * k && b.len() >= k * n && c.len() >= m * n);
+    if m == 0 || n == 0 || k == 0 {
+        if !accumulate {
+            c[..m * n].iter_mut().for_each(|v| *v = 0.0);
+        }
         return;
     }
-    // SAFETY: the slices hold m x k, k x n and m x n row-major elements (checked above in
-    // debug builds, guaranteed by every caller), so every index gemm forms is in bounds.
+    // (column stride, row stride) of each operand as gemm reads it.
+    let (a_cs, a_rs) = match a_read {
+        Read::Plain => (1, k as isize),
+        Read::Transposed => (m as isize, 1),
+    };
+    let (b_cs, b_rs) = match b_read {
+        Read::Plain => (1, n as isize),
+        Read::Transposed => (k as isize, 1),
+    };
+    // SAFETY: the assertion above bounds every element gemm reads or writes: a holds m x k
+    // elements, b k x n and c m x n, and the strides address them inside those lengths.
     unsafe {
         gemm::gemm(
             m,
@@ -29,11 +60,11 @@ fn matmul(m: usize, n: usize, k: usize, a: &[f32], b: &[f32], c: &mut [f32], acc
             n as isize,
             accumulate,
             a.as_ptr(),
-            1,
-            k as isize,
+            a_cs,
+            a_rs,
             b.as_ptr(),
-            1,
-            n as isize,
+            b_cs,
+            b_rs,
             1.0,
             1.0,
             false,
@@ -44,72 +75,9 @@ fn matmul(m: usize, n: usize, k: usize, a: &[f32], b: &[f32], c: &mut [f32], acc
     }
 }
 
-/// `c (m x n) += a^T * b` with a (k x m) and b (k x n) row-major.
-fn matmul_at_b(m: usize, n: usize, k: usize, a: &[f32], b: &[f32], c: &mut [f32]) {
-    if m == 0 || n == 0 || k == 0 {
-        return;
-    }
-    // SAFETY: a holds k x m, b k x n and c m x n elements; a is read transposed through its
-    // strides (column stride m, row stride 1).
-    unsafe {
-        gemm::gemm(
-            m,
-            n,
-            k,
-            c.as_mut_ptr(),
-            1,
-            n as isize,
-            true,
-            a.as_ptr(),
-            m as isize,
-            1,
-            b.as_ptr(),
-            1,
-            n as isize,
-            1.0,
-            1.0,
-            false,
-            false,
-            false,
-            gemm::Parallelism::None,
-        );
-    }
-}
-
-/// `c (m x n) = a (m x k) * b^T` with b (n x k) row-major.
-fn matmul_a_bt(m: usize, n: usize, k: usize, a: &[f32], b: &[f32], c: &mut [f32]) {
-    if m == 0 || n == 0 {
-        return;
-    }
-    // SAFETY: a holds m x k, b n x k and c m x n elements; b is read transposed.
-    unsafe {
-        gemm::gemm(
-            m,
-            n,
-            k,
-            c.as_mut_ptr(),
-            1,
-            n as isize,
-            false,
-            a.as_ptr(),
-            1,
-            k as isize,
-            b.as_ptr(),
-            k as isize,
-            1,
-            1.0,
-            1.0,
-            false,
-            false,
-            false,
-            gemm::Parallelism::None,
-        );
-    }
-}
-
-/// e^x for x in [-87, 88] (clamped outside), relative error below 3e-7 + 1.2e-7 |x|: 2^(x log2 e) split
-/// into a rounded integer power and a degree-6 polynomial, branch-free so that loops over it
-/// vectorise.
+/// e^x for x in [-87, 88] (clamped outside), relative error below 3e-7 + 1.2e-7 |x|:
+/// 2^(x log2 e) split into a rounded integer power and a degree-6 polynomial, branch-free so
+/// that loops over it vectorise.
 #[inline(always)]
 fn exp(x: f32) -> f32 {
     let x = x.clamp(-87.0, 88.0);
@@ -203,7 +171,15 @@ fn forward_chunk(
         // The recurrent term (none from the zero state), then the input added in the
         // activation pass.
         if t > 0 {
-            matmul(m, g4, h, &hidden, weight_t, &mut gates, false);
+            gemm(
+                (m, g4, h),
+                &hidden,
+                Read::Plain,
+                weight_t,
+                Read::Plain,
+                &mut gates,
+                false,
+            );
         }
         for r in 0..m {
             let src = &input[(r * d.input_steps() + at) * g4..][..g4];
@@ -308,8 +284,24 @@ fn backward_chunk(
                 h_prev[r * h..(r + 1) * h].copy_from_slice(&out[(r * d.steps + t - 1) * h..][..h]);
             }
             // dW += h_{t-1}^T dgates; dh_{t-1} = dgates W^T.
-            matmul_at_b(h, g4, m, &h_prev, &dgates, grad_weight);
-            matmul_a_bt(m, h, g4, &dgates, weight_t, &mut dh_next);
+            gemm(
+                (h, g4, m),
+                &h_prev,
+                Read::Transposed,
+                &dgates,
+                Read::Plain,
+                grad_weight,
+                true,
+            );
+            gemm(
+                (m, h, g4),
+                &dgates,
+                Read::Plain,
+                weight_t,
+                Read::Transposed,
+                &mut dh_next,
+                false,
+            );
         }
     }
 }
