@@ -217,10 +217,22 @@ fn markdown(report: &CompareReport, options: &TriageOptions, diffs: &[f64]) -> S
     ] {
         let _ = writeln!(
             md,
-            "## {title} (top {})\n\n| recording | track | frame | time (s) | zone | route | true maneuver | A | B | A - B |\n|---|---|---|---|---|---|---|---|---|---|",
-            options.top.min(list.len())
+            "## {title} (top {}, at most {} per track)\n\n| recording | track | frame | time (s) | zone | route | true maneuver | A | B | A - B |\n|---|---|---|---|---|---|---|---|---|---|",
+            options.top.min(list.len()),
+            options.per_track.max(1)
         );
-        for &p in list.iter().take(options.top) {
+        let mut per_track: HashMap<(u32, u32), usize> = HashMap::new();
+        let shown = list
+            .iter()
+            .copied()
+            .filter(|&p| {
+                let c = &report.cases[0][report.pairs[p].0];
+                let n = per_track.entry((c.recording_id, c.track_id)).or_default();
+                *n += 1;
+                *n <= options.per_track.max(1)
+            })
+            .take(options.top);
+        for p in shown {
             let c = &report.cases[0][report.pairs[p].0];
             let (va, vb, d) = report.values(p, options);
             let _ = writeln!(
