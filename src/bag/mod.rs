@@ -44,7 +44,7 @@ pub const SITE_MEDIA_TYPE: &str = "application/toml";
 #[derive(Debug, thiserror::Error)]
 pub enum BagError {
     /// A file could not be opened, read or written.
-    #[error("{}: {source}", path.display())]
+    #[error("{}", path.display())]
     Io {
         /// The file.
         path: PathBuf,

@@ -37,7 +37,7 @@ pub enum ModelError {
     #[error("tensor operation failed: {0}")]
     Candle(#[from] candle_core::Error),
     /// A file could not be read or written.
-    #[error("{}: {source}", path.display())]
+    #[error("{}", path.display())]
     Io {
         /// The file.
         path: PathBuf,

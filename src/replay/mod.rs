@@ -70,7 +70,7 @@ pub enum ReplayError {
     #[error("{0}")]
     Options(String),
     /// A file could not be written.
-    #[error("{}: {source}", path.display())]
+    #[error("{}", path.display())]
     Io {
         /// The file.
         path: PathBuf,

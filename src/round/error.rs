@@ -89,7 +89,7 @@ impl std::error::Error for FormatError {}
 #[derive(Debug, thiserror::Error)]
 pub enum RoundError {
     /// A file could not be opened, read or written.
-    #[error("{}: {source}", path.display())]
+    #[error("{}", path.display())]
     Io {
         /// The file.
         path: PathBuf,

@@ -24,7 +24,7 @@ pub type ZoneId = u16;
 #[derive(Debug, thiserror::Error)]
 pub enum SiteError {
     /// The file could not be read.
-    #[error("{}: {source}", path.display())]
+    #[error("{}", path.display())]
     Io {
         /// The site file.
         path: PathBuf,

@@ -96,11 +96,14 @@ pub enum TriageError {
     /// Writing the worst-case recording failed.
     #[error(transparent)]
     Viz(#[from] VizError),
+    /// Writing a text file failed.
+    #[error(transparent)]
+    Round(#[from] crate::round::RoundError),
     /// The inputs or options do not fit together.
     #[error("{0}")]
     Invalid(String),
     /// A file could not be written.
-    #[error("{}: {source}", path.display())]
+    #[error("{}", path.display())]
     Io {
         /// The file.
         path: PathBuf,

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use super::group::GroupStats;
 use super::plot;
-use super::{Input, TriageError, TriageOptions, TriageReport, io_error};
+use super::{Input, TriageError, TriageOptions, TriageReport};
 use crate::config::AccelerationClass;
 use crate::metrics::table;
 use crate::replay::CaseRecord;
@@ -99,10 +99,7 @@ fn write_plots(
     let mut plots = Vec::new();
     let mut save = |name: &str, title: &str, svg: String| -> Result<(), TriageError> {
         let path = dir.join("plots").join(format!("{name}.svg"));
-        crate::round::write_atomically(&path, svg.as_bytes()).map_err(|e| TriageError::Io {
-            path: path.clone(),
-            source: std::io::Error::other(e.to_string()),
-        })?;
+        crate::round::write_atomically(&path, svg.as_bytes())?;
         plots.push((title.to_string(), path));
         Ok(())
     };
@@ -374,8 +371,7 @@ pub(crate) fn write(
         let _ = writeln!(md, "- `{name}`: {what}");
     }
     let path = dir.join("report.md");
-    crate::round::write_atomically(&path, md.as_bytes())
-        .map_err(|e| io_error(&path)(std::io::Error::other(e.to_string())))?;
+    crate::round::write_atomically(&path, md.as_bytes())?;
     let mut files: Vec<PathBuf> = plots.into_iter().map(|(_, p)| p).collect();
     files.insert(0, path);
     Ok(files)
