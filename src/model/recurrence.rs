@@ -401,19 +401,24 @@ impl CustomOp2 for Recurrence {
         let (h, g4, ti) = (d.hidden, 4 * d.hidden, d.input_steps());
         let mut out = vec![0.0f32; d.rows * d.steps * h];
         let parts = blocks(d.rows);
-        rayon::scope(|scope| {
-            let mut rest = out.as_mut_slice();
-            for part in &parts {
-                let (mine, tail) = rest.split_at_mut(part.len() * d.steps * h);
-                rest = tail;
-                let block = Dims {
-                    rows: part.len(),
-                    ..d
-                };
-                let input = &input[part.start * ti * g4..part.end * ti * g4];
-                scope.spawn(move |_| forward_block(block, input, weight, mine));
-            }
-        });
+        if parts.len() <= 1 {
+            // One block (small batches): run here, without handing work to the pool.
+            forward_block(d, input, weight, &mut out);
+        } else {
+            rayon::scope(|scope| {
+                let mut rest = out.as_mut_slice();
+                for part in &parts {
+                    let (mine, tail) = rest.split_at_mut(part.len() * d.steps * h);
+                    rest = tail;
+                    let block = Dims {
+                        rows: part.len(),
+                        ..d
+                    };
+                    let input = &input[part.start * ti * g4..part.end * ti * g4];
+                    scope.spawn(move |_| forward_block(block, input, weight, mine));
+                }
+            });
+        }
         Ok((
             CpuStorage::F32(out),
             Shape::from((d.rows, d.steps, d.hidden)),
