@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# Triage against replay: a 15-minute synthetic recording (about 450 tracks) converted to
-# MCAP, replayed and triaged through the shipped 3D-A model in the same run. Prints both
-# times, their ratio (the floor: triage at most 1.5x replay) and the output sizes.
+# Replay and triage throughput: a 15-minute synthetic recording (about 450 tracks) converted
+# to MCAP, replayed and triaged through the shipped 3D-A model in the same run. Prints the
+# replay's real-time factor, both times, their ratio (the floor: triage at most 1.5x replay),
+# peak memory and the output sizes.
 # usage: benches/triage.sh [MODEL_DIR]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -18,7 +19,9 @@ trap 'rm -rf "$work"' EXIT
 read -r replay_s replay_kb < "$work/replay.time"
 read -r triage_s triage_kb < "$work/triage.time"
 head -1 "$work/triage.out"
-echo "replay: ${replay_s} s, peak $((replay_kb / 1024)) MB"
+rrd=$(stat -c %s "$work/02.rrd")
+echo "replay: ${replay_s} s for 900 s of traffic ($(echo "900 / $replay_s" | bc -l | cut -c1-5)x real time), peak $((replay_kb / 1024)) MB"
+echo ".rrd: $((rrd / 1000000)) MB, $(echo "$rrd / 15 / 1000000" | bc -l | cut -c1-5) MB per recording-minute"
 echo "triage: ${triage_s} s, peak $((triage_kb / 1024)) MB"
 echo "triage / replay: $(echo "$triage_s / $replay_s" | bc -l | cut -c1-5)x"
 echo "worst.rrd: $(($(stat -c %s "$work/triage/worst.rrd") / 1000000)) MB, metrics.parquet: $(($(stat -c %s "$work/triage/metrics.parquet") / 1000)) kB"
