@@ -72,6 +72,18 @@ fn reversing_car() -> &'static (tempfile::TempDir, PathBuf, u32) {
     })
 }
 
+/// The arguments of `roundview triage INPUT -o OUT EXTRA...`.
+fn triage_args<'a>(input: &'a Path, out: &'a Path, extra: &[&'a str]) -> Vec<&'a str> {
+    let mut args = vec![
+        "triage",
+        input.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    args
+}
+
 /// Triage of the reversing-car recording with the shipped model, made once: its output folder
 /// and stdout.
 fn triaged() -> &'static (tempfile::TempDir, String) {
@@ -79,12 +91,7 @@ fn triaged() -> &'static (tempfile::TempDir, String) {
     CELL.get_or_init(|| {
         let (_, mcap, _) = reversing_car();
         let out = tempfile::tempdir().unwrap();
-        let stdout = run_ok(&[
-            "triage",
-            mcap.to_str().unwrap(),
-            "-o",
-            out.path().to_str().unwrap(),
-        ]);
+        let stdout = run_ok(&triage_args(mcap, out.path(), &[]));
         (out, stdout)
     })
 }
@@ -253,25 +260,25 @@ fn the_figures_agree_with_eval_on_the_same_recording() {
 fn filters_narrow_the_cases() {
     let (_, mcap, _) = reversing_car();
     let out = tempfile::tempdir().unwrap();
-    let stdout = run_ok(&[
-        "triage",
-        mcap.to_str().unwrap(),
-        "-o",
-        out.path().to_str().unwrap(),
-        "--class",
-        "car",
-        "--maneuver",
-        "1,2:slowing_down",
-        "--min-fde",
-        "3",
-        "--top",
-        "5",
-        "--from-frame",
-        "0",
-        "--to-frame",
-        "1500",
-        "--csv",
-    ]);
+    let stdout = run_ok(&triage_args(
+        mcap,
+        out.path(),
+        &[
+            "--class",
+            "car",
+            "--maneuver",
+            "1,2:slowing_down",
+            "--min-fde",
+            "3",
+            "--top",
+            "5",
+            "--from-frame",
+            "0",
+            "--to-frame",
+            "1500",
+            "--csv",
+        ],
+    ));
     let csv = std::fs::read_to_string(out.path().join("metrics.csv")).unwrap();
     let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
     let column = |name: &str| header.iter().position(|h| *h == name).unwrap();
@@ -302,31 +309,14 @@ fn bad_triage_inputs_are_clear_errors() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
     let missing = dir.path().join("missing.mcap");
-    let stderr = run_err(&[
-        "triage",
-        missing.to_str().unwrap(),
-        "-o",
-        out.to_str().unwrap(),
-    ]);
+    let stderr = run_err(&triage_args(&missing, &out, &[]));
     assert!(stderr.contains("missing.mcap"), "{stderr}");
     let empty = dir.path().join("empty");
     std::fs::create_dir_all(&empty).unwrap();
-    let stderr = run_err(&[
-        "triage",
-        empty.to_str().unwrap(),
-        "-o",
-        out.to_str().unwrap(),
-    ]);
+    let stderr = run_err(&triage_args(&empty, &out, &[]));
     assert!(stderr.contains("holds no .mcap files"), "{stderr}");
     let (_, mcap, _) = reversing_car();
-    let output = crate::util::run(&[
-        "triage",
-        mcap.to_str().unwrap(),
-        "-o",
-        out.to_str().unwrap(),
-        "--maneuver",
-        "9",
-    ]);
+    let output = crate::util::run(&triage_args(mcap, &out, &["--maneuver", "9"]));
     assert_eq!(output.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&output.stderr).contains("location class 1..8"));
     assert!(!out.exists(), "nothing is written on bad arguments");
@@ -337,17 +327,17 @@ fn compare_lists_where_each_model_is_worse() {
     let (_, mcap, _) = reversing_car();
     let models = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets/models");
     let out = tempfile::tempdir().unwrap();
-    let stdout = run_ok(&[
-        "triage",
-        mcap.to_str().unwrap(),
-        "-o",
-        out.path().to_str().unwrap(),
-        "--compare",
-        models.join("3d-a").to_str().unwrap(),
-        models.join("2d").to_str().unwrap(),
-        "--to-frame",
-        "1000",
-    ]);
+    let stdout = run_ok(&triage_args(
+        mcap,
+        out.path(),
+        &[
+            "--compare",
+            models.join("3d-a").to_str().unwrap(),
+            models.join("2d").to_str().unwrap(),
+            "--to-frame",
+            "1000",
+        ],
+    ));
     assert!(stdout.contains("A worse on"), "{stdout}");
     assert!(
         std::fs::metadata(out.path().join("a_worse.rrd"))
