@@ -10,7 +10,7 @@ use serde::Serialize;
 
 use crate::config::AccelerationClass;
 use crate::round::{AgentClass, Recording};
-use crate::site::{Site, ZoneId, ZoneKind};
+use crate::site::{Outline, Site, ZoneId, ZoneKind};
 
 /// The summary of one recording.
 #[derive(Debug, Clone, Serialize)]
@@ -172,37 +172,16 @@ pub fn summarize(
     }
 }
 
-/// Corners of a road user's bounding box at a row.
-fn corners(recording: &Recording, row: usize) -> [[f64; 2]; 4] {
+/// A road user's bounding box at a row.
+fn outline(recording: &Recording, row: usize) -> Outline {
     let t = &recording.tracks;
-    let (s, c) = t.heading_deg[row].to_radians().sin_cos();
-    let (hl, hw) = (t.length_m[row] / 2.0, t.width_m[row] / 2.0);
-    let (x, y) = (t.x_m[row], t.y_m[row]);
-    [(hl, hw), (hl, -hw), (-hl, -hw), (-hl, hw)]
-        .map(|(a, b)| [x + a * c - b * s, y + a * s + b * c])
-}
-
-/// Whether two convex quadrilaterals overlap (separating axis test).
-fn boxes_overlap(a: &[[f64; 2]; 4], b: &[[f64; 2]; 4]) -> bool {
-    for shape in [a, b] {
-        for i in 0..4 {
-            let (p, q) = (shape[i], shape[(i + 1) % 4]);
-            let axis = [q[1] - p[1], p[0] - q[0]];
-            let project = |box_: &[[f64; 2]; 4]| {
-                box_.iter()
-                    .map(|v| v[0] * axis[0] + v[1] * axis[1])
-                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), d| {
-                        (lo.min(d), hi.max(d))
-                    })
-            };
-            let (a_lo, a_hi) = project(a);
-            let (b_lo, b_hi) = project(b);
-            if a_hi < b_lo || b_hi < a_lo {
-                return false;
-            }
-        }
-    }
-    true
+    Outline::new(
+        t.x_m[row],
+        t.y_m[row],
+        t.heading_deg[row].to_radians(),
+        t.length_m[row],
+        t.width_m[row],
+    )
 }
 
 /// Counts the pairs of tracks whose boxes overlap in some frame.
@@ -214,16 +193,11 @@ fn overlapping_pairs(recording: &Recording) -> usize {
     for group in by_frame.chunk_by(|a, b| a.0 == b.0) {
         for (i, &(_, a)) in group.iter().enumerate() {
             for &(_, b) in &group[i + 1..] {
-                let reach =
-                    (t.length_m[a] + t.length_m[b]) / 2.0 + (t.width_m[a] + t.width_m[b]) / 2.0;
                 let class = |row: usize| recording.tracks_meta[t.track_id[row] as usize].class;
                 if class(a) == AgentClass::Pedestrian && class(b) == AgentClass::Pedestrian {
                     continue;
                 }
-                if (t.x_m[a] - t.x_m[b]).hypot(t.y_m[a] - t.y_m[b]) > reach {
-                    continue;
-                }
-                if boxes_overlap(&corners(recording, a), &corners(recording, b)) {
+                if outline(recording, a).overlaps(&outline(recording, b)) {
                     pairs.insert((t.track_id[a], t.track_id[b]));
                 }
             }

@@ -3,6 +3,7 @@
 //! classes; zone lookup for a point, and the rendered background image.
 
 mod lookup;
+mod outline;
 mod render;
 
 use std::path::{Path, PathBuf};
@@ -11,6 +12,7 @@ use geo::{Coord, LineString, Polygon};
 use serde::Deserialize;
 
 pub use lookup::ZoneIndex;
+pub use outline::Outline;
 pub(crate) use render::encode_rgb_png;
 pub use render::render_background_png;
 
