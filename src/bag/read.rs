@@ -166,6 +166,29 @@ impl Bag {
         Ok(out)
     }
 
+    /// The track frames of one chunk within a time range, in the chunk's order.
+    fn frames_of_chunk(
+        &self,
+        index: &mcap::records::ChunkIndex,
+        from_ns: u64,
+        to_ns: u64,
+    ) -> Result<Vec<TrackFrame>, BagError> {
+        let mut frames = Vec::new();
+        for message in self
+            .summary
+            .stream_chunk(&self.data, index)
+            .map_err(self.fail())?
+        {
+            let message = message.map_err(self.fail())?;
+            if message.channel.id == self.tracks_channel
+                && (from_ns..=to_ns).contains(&message.log_time)
+            {
+                frames.push(decode_frame(&self.path, &message.data)?);
+            }
+        }
+        Ok(frames)
+    }
+
     fn chunks_in(&self, from_ns: u64, to_ns: u64) -> Vec<&mcap::records::ChunkIndex> {
         let mut chunks: Vec<_> = self
             .summary
@@ -275,15 +298,15 @@ impl Bag {
 
     /// The whole recording, for export; every message is read with CRC checks.
     pub fn to_recording(&self) -> Result<Recording, BagError> {
+        use rayon::prelude::*;
         let tracks_meta = self.tracks_meta()?;
-        let mut frames = Vec::new();
-        let stream = mcap::MessageStream::new(&self.data).map_err(self.fail())?;
-        for message in stream {
-            let message = message.map_err(self.fail())?;
-            if message.channel.topic == super::TRACKS_TOPIC {
-                frames.push(decode_frame(&self.path, &message.data)?);
-            }
-        }
+        // Chunks decompress and decode independently: one task per chunk.
+        let per_chunk: Vec<Vec<TrackFrame>> = self
+            .chunks_in(0, u64::MAX)
+            .par_iter()
+            .map(|index| self.frames_of_chunk(index, 0, u64::MAX))
+            .collect::<Result<_, _>>()?;
+        let mut frames: Vec<TrackFrame> = per_chunk.into_iter().flatten().collect();
         frames.sort_by_key(|f| f.frame);
         let tracks = regroup_by_track(&self.path, &frames, &tracks_meta)?;
         let background = self.background_png()?;
@@ -400,6 +423,8 @@ fn regroup_by_track(
     for column in tracks.float_columns_mut() {
         column.resize(total, 0.0);
     }
+    // Where each frame's i-th row goes, then every column moved with that map.
+    let mut destination = Vec::with_capacity(total);
     let mut filled = vec![0usize; tracks_meta.len()];
     for frame in frames {
         for i in 0..frame.track_id.len() {
@@ -421,12 +446,16 @@ fn regroup_by_track(
             tracks.track_id[row] = id as u32;
             tracks.frame[row] = frame.frame;
             tracks.track_lifetime[row] = frame.track_lifetime[i];
-            for (column, source) in tracks
-                .float_columns_mut()
-                .into_iter()
-                .zip(frame.float_columns())
-            {
-                column[row] = source[i];
+            destination.push(row);
+        }
+    }
+    for (c, column) in tracks.float_columns_mut().into_iter().enumerate() {
+        let mut to = destination.iter();
+        for frame in frames {
+            for &value in frame.float_columns()[c] {
+                if let Some(&row) = to.next() {
+                    column[row] = value;
+                }
             }
         }
     }
@@ -470,26 +499,10 @@ impl Iterator for FrameStream<'_> {
                 return Some(Ok(frame));
             }
             let chunk = self.chunks.pop_front()?;
-            let messages = match self.bag.summary.stream_chunk(&self.bag.data, chunk) {
-                Ok(messages) => messages,
-                Err(e) => return Some(Err(self.bag.fail()(e))),
+            let mut frames = match self.bag.frames_of_chunk(chunk, self.from_ns, self.to_ns) {
+                Ok(frames) => frames,
+                Err(e) => return Some(Err(e)),
             };
-            let mut frames = Vec::new();
-            for message in messages {
-                let message = match message {
-                    Ok(m) => m,
-                    Err(e) => return Some(Err(self.bag.fail()(e))),
-                };
-                if message.channel.id != self.bag.tracks_channel
-                    || !(self.from_ns..=self.to_ns).contains(&message.log_time)
-                {
-                    continue;
-                }
-                match decode_frame(&self.bag.path, &message.data) {
-                    Ok(frame) => frames.push(frame),
-                    Err(e) => return Some(Err(e)),
-                }
-            }
             frames.sort_by_key(|f| f.frame);
             self.pending = frames.into();
         }

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use super::dataset::RecordingFiles;
 use super::error::RoundError;
-use super::number::{write_fixed4, write_shortest};
+use super::number::{write_fixed4, write_shortest, write_uint};
 use super::schema::{RECORDING_META_COLUMNS, TRACKS_COLUMNS, TRACKS_META_COLUMNS, header_line};
 use super::{Recording, RecordingMeta};
 
@@ -80,24 +80,45 @@ fn tracks_meta_csv(recording: &Recording) -> Vec<u8> {
     out
 }
 
+/// Rows formatted per block, the blocks in parallel.
+const CSV_BLOCK_ROWS: usize = 8192;
+
 fn tracks_csv(recording: &Recording) -> Vec<u8> {
+    use rayon::prelude::*;
     let tracks = &recording.tracks;
-    let mut out = Vec::with_capacity(tracks.len() * 130 + 256);
-    out.extend_from_slice(header_line(&TRACKS_COLUMNS).as_bytes());
-    out.push(b'\n');
     let floats = tracks.float_columns();
     let id = recording.meta.recording_id;
-    for row in 0..tracks.len() {
-        let _ = write!(
-            out,
-            "{id},{},{},{}",
-            tracks.track_id[row], tracks.frame[row], tracks.track_lifetime[row]
-        );
-        for column in &floats {
-            out.push(b',');
-            write_fixed4(&mut out, column[row]);
-        }
-        out.push(b'\n');
+    let starts: Vec<usize> = (0..tracks.len()).step_by(CSV_BLOCK_ROWS).collect();
+    let blocks: Vec<Vec<u8>> = starts
+        .par_iter()
+        .map(|&start| {
+            let end = (start + CSV_BLOCK_ROWS).min(tracks.len());
+            let mut out = Vec::with_capacity((end - start) * 140);
+            for row in start..end {
+                write_uint(&mut out, u64::from(id));
+                for value in [
+                    tracks.track_id[row],
+                    tracks.frame[row],
+                    tracks.track_lifetime[row],
+                ] {
+                    out.push(b',');
+                    write_uint(&mut out, u64::from(value));
+                }
+                for column in &floats {
+                    out.push(b',');
+                    write_fixed4(&mut out, column[row]);
+                }
+                out.push(b'\n');
+            }
+            out
+        })
+        .collect();
+    let header = header_line(&TRACKS_COLUMNS);
+    let mut out = Vec::with_capacity(header.len() + 1 + blocks.iter().map(Vec::len).sum::<usize>());
+    out.extend_from_slice(header.as_bytes());
+    out.push(b'\n');
+    for block in &blocks {
+        out.extend_from_slice(block);
     }
     out
 }
