@@ -71,20 +71,3 @@ pub enum ModelError {
         batch: usize,
     },
 }
-
-/// mimalloc's `purge_delay` option (the index of `mi_option_purge_delay` in mimalloc 3's
-/// `mimalloc.h`; libmimalloc-sys names no constant for it).
-const MI_OPTION_PURGE_DELAY: libmimalloc_sys::mi_option_t = 15;
-
-/// Keeps the pages the allocator frees instead of handing them back to the kernel after
-/// 10 ms: the predictor allocates and frees tensors of several megabytes every step, and
-/// fresh pages cost page faults and zeroing every time (10-25 % of a training step). Process
-/// wide and idempotent; the resident memory stays at its peak instead.
-pub(crate) fn keep_freed_pages() {
-    static ONCE: std::sync::Once = std::sync::Once::new();
-    ONCE.call_once(|| {
-        // SAFETY: mi_option_set only stores an integer option of the allocator; -1 disables
-        // purging, a documented value.
-        unsafe { libmimalloc_sys::mi_option_set(MI_OPTION_PURGE_DELAY, -1) };
-    });
-}
