@@ -6,7 +6,7 @@
 //!
 //! Gates are laid out as PyTorch's: i, f, g, o, each `hidden` wide.
 
-use candle_core::{CpuStorage, CustomOp2, Layout, Result, Shape, Tensor};
+use candle_core::{CpuStorage, CustomOp2, CustomOp3, Layout, Result, Shape, Tensor};
 
 /// Rows below which one thread runs the whole recurrence.
 const ROWS_PER_THREAD: usize = 96;
@@ -139,6 +139,11 @@ impl Dims {
     fn input_steps(&self) -> usize {
         if self.constant { 1 } else { self.steps }
     }
+
+    /// Values per row and step of the result: the hidden state, or the output layer's.
+    fn out_width(&self, output: Option<&[f32]>) -> usize {
+        output.map_or(self.hidden, |w| w.len() / (self.hidden + 1))
+    }
 }
 
 /// Rows run through the whole sequence together: their gates, cells and hidden states stay
@@ -153,19 +158,25 @@ struct Trace {
 }
 
 /// Runs one chunk of rows through every step; writes its hidden states (rows, steps,
-/// hidden) into `out`. `input` is the chunk's projected input (rows, input steps, 4 hidden).
+/// hidden) into `out`, or with `output` (the output layer's weight (hidden, outputs) and its
+/// bias as one more row) the output layer of every hidden state (rows, steps, outputs).
+/// `input` is the chunk's projected input (rows, input steps, 4 hidden).
+#[inline(always)]
 fn forward_chunk(
     d: Dims,
     input: &[f32],
     weight_t: &[f32],
+    output: Option<&[f32]>,
     out: &mut [f32],
     mut trace: Option<&mut Trace>,
 ) {
     let (m, h) = (d.rows, d.hidden);
     let g4 = 4 * h;
+    let outputs = output.map_or(0, |w| w.len() / (h + 1));
     let mut gates = vec![0.0f32; m * g4];
     let mut cell = vec![0.0f32; m * h];
     let mut hidden = vec![0.0f32; m * h];
+    let mut projected = vec![0.0f32; m * outputs];
     for t in 0..d.steps {
         let at = d.input_at(t);
         // The recurrent term (none from the zero state), then the input added in the
@@ -193,7 +204,27 @@ fn forward_chunk(
                 c[k] = f[k] * c[k] + i[k] * gg[k];
                 hr[k] = o[k] * tanh(c[k]);
             }
-            out[(r * d.steps + t) * h..][..h].copy_from_slice(hr);
+            if output.is_none() {
+                out[(r * d.steps + t) * h..][..h].copy_from_slice(hr);
+            }
+        }
+        if let Some(w) = output {
+            let (weight, bias) = w.split_at(h * outputs);
+            gemm(
+                (m, outputs, h),
+                &hidden,
+                Read::Plain,
+                weight,
+                Read::Plain,
+                &mut projected,
+                false,
+            );
+            for r in 0..m {
+                let dst = &mut out[(r * d.steps + t) * outputs..][..outputs];
+                for ((y, p), b) in dst.iter_mut().zip(&projected[r * outputs..]).zip(bias) {
+                    *y = p + b;
+                }
+            }
         }
         if let Some(trace) = trace.as_deref_mut() {
             trace.gates[t * m * g4..(t + 1) * m * g4].copy_from_slice(&gates);
@@ -209,16 +240,72 @@ fn chunks(rows: usize) -> impl Iterator<Item = std::ops::Range<usize>> {
         .map(move |a| a..(a + CHUNK_ROWS).min(rows))
 }
 
-/// Runs a block of rows, chunk by chunk.
-fn forward_block(d: Dims, input: &[f32], weight_t: &[f32], out: &mut [f32]) {
-    let (h, g4, ti) = (d.hidden, 4 * d.hidden, d.input_steps());
+/// Runs a block of rows, chunk by chunk, compiled for the widest vector instructions the
+/// processor has (the gate loops are most of the work besides the matmuls).
+fn forward_block(
+    d: Dims,
+    input: &[f32],
+    weight_t: &[f32],
+    output: Option<&[f32]>,
+    out: &mut [f32],
+) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the processor has AVX-512F, checked just above.
+            return unsafe { forward_block_avx512(d, input, weight_t, output, out) };
+        }
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            // SAFETY: the processor has AVX2 and FMA, checked just above.
+            return unsafe { forward_block_avx2(d, input, weight_t, output, out) };
+        }
+    }
+    forward_block_generic(d, input, weight_t, output, out);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn forward_block_avx512(
+    d: Dims,
+    input: &[f32],
+    weight_t: &[f32],
+    output: Option<&[f32]>,
+    out: &mut [f32],
+) {
+    forward_block_generic(d, input, weight_t, output, out);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn forward_block_avx2(
+    d: Dims,
+    input: &[f32],
+    weight_t: &[f32],
+    output: Option<&[f32]>,
+    out: &mut [f32],
+) {
+    forward_block_generic(d, input, weight_t, output, out);
+}
+
+#[inline(always)]
+fn forward_block_generic(
+    d: Dims,
+    input: &[f32],
+    weight_t: &[f32],
+    output: Option<&[f32]>,
+    out: &mut [f32],
+) {
+    let (g4, ti) = (4 * d.hidden, d.input_steps());
+    let width = d.out_width(output);
     for c in chunks(d.rows) {
         let chunk = Dims { rows: c.len(), ..d };
         forward_chunk(
             chunk,
             &input[c.start * ti * g4..c.end * ti * g4],
             weight_t,
-            &mut out[c.start * d.steps * h..c.end * d.steps * h],
+            output,
+            &mut out[c.start * d.steps * width..c.end * d.steps * width],
             None,
         );
     }
@@ -228,6 +315,7 @@ fn forward_block(d: Dims, input: &[f32], weight_t: &[f32], out: &mut [f32]) {
 /// gradients of the projected input (same layout as the input) and, added into
 /// `grad_weight`, of the recurrent weight (hidden, 4 hidden). The forward pass is run again
 /// to trace the chunk.
+#[inline(always)]
 fn backward_chunk(
     d: Dims,
     input: &[f32],
@@ -243,7 +331,7 @@ fn backward_chunk(
         gates: vec![0.0; d.steps * m * g4],
         cells: vec![0.0; d.steps * m * h],
     };
-    forward_chunk(d, input, weight_t, &mut out, Some(&mut trace));
+    forward_chunk(d, input, weight_t, None, &mut out, Some(&mut trace));
     let mut dh_next = vec![0.0f32; m * h];
     let mut dc = vec![0.0f32; m * h];
     let mut dgates = vec![0.0f32; m * g4];
@@ -306,8 +394,62 @@ fn backward_chunk(
     }
 }
 
-/// Backward pass of a block of rows, chunk by chunk.
+/// Backward pass of a block of rows, chunk by chunk, compiled like [`forward_block`].
 fn backward_block(
+    d: Dims,
+    input: &[f32],
+    weight_t: &[f32],
+    grad_out: &[f32],
+    grad_input: &mut [f32],
+    grad_weight: &mut [f32],
+) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the processor has AVX-512F, checked just above.
+            return unsafe {
+                backward_block_avx512(d, input, weight_t, grad_out, grad_input, grad_weight)
+            };
+        }
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            // SAFETY: the processor has AVX2 and FMA, checked just above.
+            return unsafe {
+                backward_block_avx2(d, input, weight_t, grad_out, grad_input, grad_weight)
+            };
+        }
+    }
+    backward_block_generic(d, input, weight_t, grad_out, grad_input, grad_weight);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn backward_block_avx512(
+    d: Dims,
+    input: &[f32],
+    weight_t: &[f32],
+    grad_out: &[f32],
+    grad_input: &mut [f32],
+    grad_weight: &mut [f32],
+) {
+    backward_block_generic(d, input, weight_t, grad_out, grad_input, grad_weight);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn backward_block_avx2(
+    d: Dims,
+    input: &[f32],
+    weight_t: &[f32],
+    grad_out: &[f32],
+    grad_input: &mut [f32],
+    grad_weight: &mut [f32],
+) {
+    backward_block_generic(d, input, weight_t, grad_out, grad_input, grad_weight);
+}
+
+#[inline(always)]
+fn backward_block_generic(
     d: Dims,
     input: &[f32],
     weight_t: &[f32],
@@ -338,6 +480,77 @@ fn blocks(rows: usize) -> Vec<std::ops::Range<usize>> {
         .map(|k| k * per..((k + 1) * per).min(rows))
         .filter(|r| !r.is_empty())
         .collect()
+}
+
+/// Runs the forward pass of every row, blocks of rows on the thread pool.
+fn run_forward(d: Dims, input: &[f32], weight: &[f32], output: Option<&[f32]>) -> Vec<f32> {
+    let (g4, ti) = (4 * d.hidden, d.input_steps());
+    let width = d.out_width(output);
+    let mut out = vec![0.0f32; d.rows * d.steps * width];
+    let parts = blocks(d.rows);
+    if parts.len() <= 1 {
+        // One block (small batches): run here, without handing work to the pool.
+        forward_block(d, input, weight, output, &mut out);
+    } else {
+        rayon::scope(|scope| {
+            let mut rest = out.as_mut_slice();
+            for part in &parts {
+                let (mine, tail) = rest.split_at_mut(part.len() * d.steps * width);
+                rest = tail;
+                let block = Dims {
+                    rows: part.len(),
+                    ..d
+                };
+                let input = &input[part.start * ti * g4..part.end * ti * g4];
+                scope.spawn(move |_| forward_block(block, input, weight, output, mine));
+            }
+        });
+    }
+    out
+}
+
+/// The recurrence followed by a linear output layer at every step, for inference only (no
+/// backward pass): (projected input (rows, T or 1, 4 hidden), the recurrent weight transposed
+/// (hidden, 4 hidden), the output weight transposed with its bias as a last row (hidden + 1,
+/// outputs)) -> (rows, steps, outputs). The hidden states never leave the cache.
+#[derive(Debug, Clone, Copy)]
+pub struct RecurrenceOutput {
+    /// Steps to run.
+    pub steps: usize,
+}
+
+impl CustomOp3 for RecurrenceOutput {
+    fn name(&self) -> &'static str {
+        "lstm-recurrence-output"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+        s3: &CpuStorage,
+        l3: &Layout,
+    ) -> Result<(CpuStorage, Shape)> {
+        let d = Recurrence { steps: self.steps }.dims(l1.shape(), l2.shape())?;
+        let (rows_w, outputs) = l3.shape().dims2()?;
+        if rows_w != d.hidden + 1 {
+            candle_core::bail!(
+                "lstm recurrence output: weight {:?} for hidden size {}",
+                l3.shape(),
+                d.hidden
+            );
+        }
+        let input = contiguous_f32(s1, l1, "the projected input")?;
+        let weight = contiguous_f32(s2, l2, "the recurrent weight")?;
+        let output = contiguous_f32(s3, l3, "the output weight")?;
+        let out = run_forward(d, input, weight, Some(output));
+        Ok((
+            CpuStorage::F32(out),
+            Shape::from((d.rows, d.steps, outputs)),
+        ))
+    }
 }
 
 /// The recurrence as a candle operation: (projected input (rows, T or 1, 4 hidden), the
@@ -398,27 +611,7 @@ impl CustomOp2 for Recurrence {
         let d = self.dims(l1.shape(), l2.shape())?;
         let input = contiguous_f32(s1, l1, "the projected input")?;
         let weight = contiguous_f32(s2, l2, "the recurrent weight")?;
-        let (h, g4, ti) = (d.hidden, 4 * d.hidden, d.input_steps());
-        let mut out = vec![0.0f32; d.rows * d.steps * h];
-        let parts = blocks(d.rows);
-        if parts.len() <= 1 {
-            // One block (small batches): run here, without handing work to the pool.
-            forward_block(d, input, weight, &mut out);
-        } else {
-            rayon::scope(|scope| {
-                let mut rest = out.as_mut_slice();
-                for part in &parts {
-                    let (mine, tail) = rest.split_at_mut(part.len() * d.steps * h);
-                    rest = tail;
-                    let block = Dims {
-                        rows: part.len(),
-                        ..d
-                    };
-                    let input = &input[part.start * ti * g4..part.end * ti * g4];
-                    scope.spawn(move |_| forward_block(block, input, weight, mine));
-                }
-            });
-        }
+        let out = run_forward(d, input, weight, None);
         Ok((
             CpuStorage::F32(out),
             Shape::from((d.rows, d.steps, d.hidden)),
