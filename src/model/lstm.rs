@@ -8,7 +8,7 @@
 use candle_core::{Module, Result, Tensor};
 use candle_nn::{Init, VarBuilder};
 
-use super::recurrence::Recurrence;
+use super::recurrence::{Recurrence, RecurrenceOutput};
 
 /// One LSTM layer.
 #[derive(Debug, Clone)]
@@ -75,6 +75,29 @@ impl Lstm {
     pub fn unroll_constant(&self, projected: &Tensor, steps: usize) -> Result<Tensor> {
         let projected = projected.unsqueeze(1)?.contiguous()?;
         projected.apply_op2(&self.recurrent_weight()?, Recurrence { steps })
+    }
+
+    /// [`Lstm::unroll_constant`] followed by `output` at every step, in one fused operation
+    /// that keeps the hidden states in the cache; for inference (the result tracks no
+    /// gradient). Returns (M, steps, outputs).
+    pub fn unroll_constant_output(
+        &self,
+        projected: &Tensor,
+        steps: usize,
+        output: &candle_nn::Linear,
+    ) -> Result<Tensor> {
+        let projected = projected.detach().unsqueeze(1)?.contiguous()?;
+        let weight = output.weight().detach().t()?;
+        let bias = match output.bias() {
+            Some(bias) => bias.detach().unsqueeze(0)?,
+            None => Tensor::zeros((1, weight.dim(1)?), weight.dtype(), weight.device())?,
+        };
+        let augmented = Tensor::cat(&[&weight, &bias], 0)?.contiguous()?;
+        projected.apply_op3(
+            &self.recurrent_weight()?.detach(),
+            &augmented,
+            RecurrenceOutput { steps },
+        )
     }
 
     /// The same recurrence step by step with candle's own operations (the reference the

@@ -212,16 +212,29 @@ impl Net {
     }
 
     /// Decodes contexts (M, C), conditioned on one-hot maneuvers (M, locations +
-    /// accelerations) for the variants that use them.
-    pub fn decode(&self, context: &Tensor, maneuvers: Option<&Tensor>) -> Result<Decoded> {
+    /// accelerations) for the variants that use them. With `train` false the recurrence and
+    /// the output layer run fused, without gradients.
+    pub fn decode(
+        &self,
+        context: &Tensor,
+        maneuvers: Option<&Tensor>,
+        train: bool,
+    ) -> Result<Decoded> {
         let input = match maneuvers {
             Some(one_hot) => Tensor::cat(&[context, one_hot], 1)?,
             None => context.clone(),
         };
         let steps = self.config.method.future_steps;
         let projected = self.decoder.project(&input)?;
-        let hidden = self.decoder.unroll_constant(&projected, steps)?;
-        let out = dense(&self.output, &hidden)?;
+        let out = if train {
+            dense(
+                &self.output,
+                &self.decoder.unroll_constant(&projected, steps)?,
+            )?
+        } else {
+            self.decoder
+                .unroll_constant_output(&projected, steps, &self.output)?
+        };
         let d = self.config.variant.dims();
         Ok(Decoded {
             mean: out.narrow(D::Minus1, 0, d)?,

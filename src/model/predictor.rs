@@ -325,7 +325,9 @@ impl Predictor {
         } else {
             None
         };
-        let decoded = self.net.decode(&encoded.context, maneuvers.as_ref())?;
+        let decoded = self
+            .net
+            .decode(&encoded.context, maneuvers.as_ref(), train)?;
         let d = variant.dims();
         let mut target = batch.future.narrow(D::Minus1, 0, d)?;
         if let Some(anchors) = &self.anchor_tensor {
@@ -380,7 +382,7 @@ impl Predictor {
                 .context
                 .index_select(&Tensor::new(index, &self.device)?, 0)?;
             let one_hot = one_hot.repeat((b, 1))?;
-            let decoded = self.net.decode(&context, Some(&one_hot))?;
+            let decoded = self.net.decode(&context, Some(&one_hot), false)?;
             let (Some(l), Some(a)) = (&encoded.location_logits, &encoded.acceleration_logits)
             else {
                 return Err(ModelError::Missing("maneuver heads".into()));
@@ -400,7 +402,7 @@ impl Predictor {
                 pa.flatten_all()?.to_vec1()?,
             )
         } else {
-            let decoded = self.net.decode(&encoded.context, None)?;
+            let decoded = self.net.decode(&encoded.context, None, false)?;
             (
                 1,
                 decoded,

@@ -249,3 +249,30 @@ fn layer_weight(vars: &candle_nn::VarMap, name: &str) -> candle_core::Tensor {
         .as_tensor()
         .clone()
 }
+
+#[test]
+fn the_fused_recurrence_with_its_output_layer_matches_the_two_apart() {
+    for (rows, steps, hidden) in [(300, 25, 64), (3, 4, 8)] {
+        let (layer, projected, _) = random_lstm(rows, steps, hidden, true);
+        let device = projected.device().clone();
+        let vars = candle_nn::VarMap::new();
+        let vb = candle_nn::VarBuilder::from_varmap(&vars, candle_core::DType::F32, &device);
+        let output = candle_nn::linear(hidden, 7, vb).unwrap();
+        let projected = projected.squeeze(1).unwrap();
+        let apart =
+            lstm::dense(&output, &layer.unroll_constant(&projected, steps).unwrap()).unwrap();
+        let fused = layer
+            .unroll_constant_output(&projected, steps, &output)
+            .unwrap();
+        assert_eq!(fused.dims(), &[rows, steps, 7]);
+        let max_diff = (&fused - &apart)
+            .unwrap()
+            .abs()
+            .unwrap()
+            .max_all()
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap();
+        assert!(max_diff < 1e-5, "fused output differs by {max_diff}");
+    }
+}
