@@ -55,7 +55,7 @@ fn random_set(n: usize, rng: &mut ChaCha8Rng, fixed_neighbours: Option<usize>) -
 
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
+    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
 }
 
 fn main() {
@@ -64,6 +64,9 @@ fn main() {
         .nth(1)
         .and_then(|r| r.parse().ok())
         .unwrap_or(5);
+    // `--only training|inference|latency` runs one of the three (for profiling).
+    let only: Option<String> = std::env::args().skip_while(|a| a != "--only").nth(1);
+    let runs = |what: &str| only.as_deref().is_none_or(|o| o == what);
     let mut rng = ChaCha8Rng::seed_from_u64(123);
     let anchors = Anchors {
         num_locations: 8,
@@ -113,7 +116,7 @@ fn main() {
         train_step(&predictor, &mut optimizer, batch, Phase::Nll).expect("step");
     }
     let steps = 30;
-    let train: Vec<f64> = (0..reps)
+    let train: Vec<f64> = (0..if runs("training") { reps } else { 0 })
         .map(|_| {
             let started = Instant::now();
             for k in 0..steps {
@@ -129,7 +132,7 @@ fn main() {
         })
         .collect();
     let calls = 20;
-    let infer: Vec<f64> = (0..reps)
+    let infer: Vec<f64> = (0..if runs("inference") { reps } else { 0 })
         .map(|_| {
             let started = Instant::now();
             for k in 0..calls {
@@ -145,7 +148,7 @@ fn main() {
         .map(|i| make_batch(&single_pool, &[i], predictor.device()).expect("batch"))
         .collect();
     let ones = 300;
-    let latency: Vec<f64> = (0..reps)
+    let latency: Vec<f64> = (0..if runs("latency") { reps } else { 0 })
         .map(|_| {
             let started = Instant::now();
             for k in 0..ones {
