@@ -51,6 +51,24 @@ impl Lstm {
         )
     }
 
+    /// The input projection of every pairing of a shared input (B, S) with a per-mode input
+    /// (K, input - S), the layer's input being their concatenation: (B * K, 4 hidden), row
+    /// b * K + k for sample b and mode k. Each part is projected once (B + K rows instead of
+    /// B * K) and the pairs are one broadcast sum.
+    pub fn project_pairs(&self, shared: &Tensor, modes: &Tensor) -> Result<Tensor> {
+        let (b, s) = shared.dims2()?;
+        let (k, m) = modes.dims2()?;
+        let per_sample = shared.matmul(&self.weight_ih_t.narrow(0, 0, s)?)?;
+        let per_mode = add_bias(
+            &modes.matmul(&self.weight_ih_t.narrow(0, s, m)?)?,
+            &(&self.bias_ih + &self.bias_hh)?,
+        )?;
+        per_sample
+            .unsqueeze(1)?
+            .broadcast_add(&per_mode.unsqueeze(0)?)?
+            .reshape((b * k, 4 * self.hidden))
+    }
+
     /// The recurrent weight (hidden, 4 hidden) as the recurrence reads it.
     fn recurrent_weight(&self) -> Result<Tensor> {
         self.weight_hh_t.contiguous()

@@ -224,16 +224,26 @@ impl Net {
             Some(one_hot) => Tensor::cat(&[context, one_hot], 1)?,
             None => context.clone(),
         };
+        self.decode_projected(&self.decoder.project(&input)?, train)
+    }
+
+    /// Decodes every sample's context (B, C) under every mode's one-hot maneuvers (K,
+    /// locations + accelerations), for inference: (B * K) rows, row b * K + k.
+    pub fn decode_modes(&self, context: &Tensor, mode_one_hot: &Tensor) -> Result<Decoded> {
+        self.decode_projected(&self.decoder.project_pairs(context, mode_one_hot)?, false)
+    }
+
+    /// The decoder from its projected input (M, 4 hidden) on.
+    fn decode_projected(&self, projected: &Tensor, train: bool) -> Result<Decoded> {
         let steps = self.config.method.future_steps;
-        let projected = self.decoder.project(&input)?;
         let out = if train {
             dense(
                 &self.output,
-                &self.decoder.unroll_constant(&projected, steps)?,
+                &self.decoder.unroll_constant(projected, steps)?,
             )?
         } else {
             self.decoder
-                .unroll_constant_output(&projected, steps, &self.output)?
+                .unroll_constant_output(projected, steps, &self.output)?
         };
         let d = self.config.variant.dims();
         Ok(Decoded {

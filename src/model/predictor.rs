@@ -376,13 +376,8 @@ impl Predictor {
             let k = self.config.num_modes();
             let (mode_location, mode_acceleration) = self.net.mode_maneuvers(&self.device)?;
             let one_hot = self.net.one_hot(&mode_location, &mode_acceleration)?;
-            // Every sample's context once per mode: (B*K, C), with the modes' one-hots.
-            let index: Vec<u32> = (0..b * k).map(|i| (i / k) as u32).collect();
-            let context = encoded
-                .context
-                .index_select(&Tensor::new(index, &self.device)?, 0)?;
-            let one_hot = one_hot.repeat((b, 1))?;
-            let decoded = self.net.decode(&context, Some(&one_hot), false)?;
+            // Every sample under every mode: (B*K) decoder rows.
+            let decoded = self.net.decode_modes(&encoded.context, &one_hot)?;
             let (Some(l), Some(a)) = (&encoded.location_logits, &encoded.acceleration_logits)
             else {
                 return Err(ModelError::Missing("maneuver heads".into()));
