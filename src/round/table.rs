@@ -21,13 +21,18 @@ pub(crate) struct Table {
 impl Table {
     /// Reads and checks `path` against `columns`.
     pub(crate) fn read(path: &Path, columns: &'static [Column]) -> Result<Table, RoundError> {
-        let bytes = std::fs::read(path).map_err(|e| RoundError::io(path, e))?;
-        check_header(path, &bytes, columns)?;
-        let data_lines = count_data_lines(&bytes);
-        let frame = match parse_with_polars(&bytes, columns) {
+        let file = std::fs::File::open(path).map_err(|e| RoundError::io(path, e))?;
+        // SAFETY: the map is only read, and roundview never writes a file it is reading; a
+        // file truncated meanwhile by another process is outside what any reader can promise.
+        // Mapping spares copying the file into fresh memory (page faults and zeroing).
+        let map = unsafe { memmap2::Mmap::map(&file) }.map_err(|e| RoundError::io(path, e))?;
+        let bytes: &[u8] = &map;
+        check_header(path, bytes, columns)?;
+        let data_lines = count_data_lines(bytes);
+        let frame = match parse_with_polars(bytes, columns) {
             Ok(frame) => frame,
             Err(polars_error) => {
-                return Err(diagnose(path, &bytes, columns).unwrap_or_else(|| {
+                return Err(diagnose(path, bytes, columns).unwrap_or_else(|| {
                     format_error(
                         path,
                         1,
@@ -45,10 +50,13 @@ impl Table {
                 matches!(c.kind, ColumnKind::Float | ColumnKind::PreciseFloat)
                     && frame.columns()[i]
                         .f64()
-                        .map(|a| a.iter().any(|v| v.is_some_and(|v| !v.is_finite())))
+                        .map(|a| {
+                            a.downcast_iter()
+                                .any(|chunk| chunk.values().iter().any(|v| !v.is_finite()))
+                        })
                         .unwrap_or(true)
             });
-        if let Some(error) = has_holes.then(|| diagnose(path, &bytes, columns)).flatten() {
+        if let Some(error) = has_holes.then(|| diagnose(path, bytes, columns)).flatten() {
             return Err(error);
         }
         if frame.height() == 0 {
@@ -93,7 +101,12 @@ impl Table {
     pub(crate) fn floats(&self, name: &str) -> Vec<f64> {
         self.frame
             .column(name)
-            .and_then(|c| c.f64().map(|a| a.into_no_null_iter().collect()))
+            .and_then(|c| {
+                c.f64().map(|a| match a.cont_slice() {
+                    Ok(values) => values.to_vec(),
+                    Err(_) => a.into_no_null_iter().collect(),
+                })
+            })
             .unwrap_or_default()
     }
 
