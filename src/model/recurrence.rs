@@ -240,52 +240,49 @@ fn chunks(rows: usize) -> impl Iterator<Item = std::ops::Range<usize>> {
         .map(move |a| a..(a + CHUNK_ROWS).min(rows))
 }
 
-/// Runs a block of rows, chunk by chunk, compiled for the widest vector instructions the
-/// processor has (the gate loops are most of the work besides the matmuls).
-fn forward_block(
-    d: Dims,
-    input: &[f32],
-    weight_t: &[f32],
-    output: Option<&[f32]>,
-    out: &mut [f32],
-) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the processor has AVX-512F, checked just above.
-            return unsafe { forward_block_avx512(d, input, weight_t, output, out) };
+/// Defines `$name`, which runs `$generic` compiled for AVX-512F, for AVX2 with FMA, or for the
+/// baseline, whichever the processor has (checked at run time; `$generic` is
+/// `#[inline(always)]`, so each variant is vectorised for its instructions).
+macro_rules! by_processor {
+    ($(#[$doc:meta])* fn $name:ident($($arg:ident: $ty:ty),* $(,)?) => $generic:ident) => {
+        $(#[$doc])*
+        fn $name($($arg: $ty),*) {
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx512f")]
+                fn avx512($($arg: $ty),*) {
+                    $generic($($arg),*)
+                }
+                #[target_feature(enable = "avx2,fma")]
+                fn avx2($($arg: $ty),*) {
+                    $generic($($arg),*)
+                }
+                if std::arch::is_x86_feature_detected!("avx512f") {
+                    // SAFETY: the processor has AVX-512F, checked just above.
+                    return unsafe { avx512($($arg),*) };
+                }
+                if std::arch::is_x86_feature_detected!("avx2")
+                    && std::arch::is_x86_feature_detected!("fma")
+                {
+                    // SAFETY: the processor has AVX2 and FMA, checked just above.
+                    return unsafe { avx2($($arg),*) };
+                }
+            }
+            $generic($($arg),*)
         }
-        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
-        {
-            // SAFETY: the processor has AVX2 and FMA, checked just above.
-            return unsafe { forward_block_avx2(d, input, weight_t, output, out) };
-        }
-    }
-    forward_block_generic(d, input, weight_t, output, out);
+    };
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-fn forward_block_avx512(
-    d: Dims,
-    input: &[f32],
-    weight_t: &[f32],
-    output: Option<&[f32]>,
-    out: &mut [f32],
-) {
-    forward_block_generic(d, input, weight_t, output, out);
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-fn forward_block_avx2(
-    d: Dims,
-    input: &[f32],
-    weight_t: &[f32],
-    output: Option<&[f32]>,
-    out: &mut [f32],
-) {
-    forward_block_generic(d, input, weight_t, output, out);
+by_processor! {
+    /// Runs a block of rows, chunk by chunk, compiled for the widest vector instructions the
+    /// processor has (the gate loops are most of the work besides the matmuls).
+    fn forward_block(
+        d: Dims,
+        input: &[f32],
+        weight_t: &[f32],
+        output: Option<&[f32]>,
+        out: &mut [f32],
+    ) => forward_block_generic
 }
 
 #[inline(always)]
@@ -394,58 +391,16 @@ fn backward_chunk(
     }
 }
 
-/// Backward pass of a block of rows, chunk by chunk, compiled like [`forward_block`].
-fn backward_block(
-    d: Dims,
-    input: &[f32],
-    weight_t: &[f32],
-    grad_out: &[f32],
-    grad_input: &mut [f32],
-    grad_weight: &mut [f32],
-) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the processor has AVX-512F, checked just above.
-            return unsafe {
-                backward_block_avx512(d, input, weight_t, grad_out, grad_input, grad_weight)
-            };
-        }
-        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
-        {
-            // SAFETY: the processor has AVX2 and FMA, checked just above.
-            return unsafe {
-                backward_block_avx2(d, input, weight_t, grad_out, grad_input, grad_weight)
-            };
-        }
-    }
-    backward_block_generic(d, input, weight_t, grad_out, grad_input, grad_weight);
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-fn backward_block_avx512(
-    d: Dims,
-    input: &[f32],
-    weight_t: &[f32],
-    grad_out: &[f32],
-    grad_input: &mut [f32],
-    grad_weight: &mut [f32],
-) {
-    backward_block_generic(d, input, weight_t, grad_out, grad_input, grad_weight);
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-fn backward_block_avx2(
-    d: Dims,
-    input: &[f32],
-    weight_t: &[f32],
-    grad_out: &[f32],
-    grad_input: &mut [f32],
-    grad_weight: &mut [f32],
-) {
-    backward_block_generic(d, input, weight_t, grad_out, grad_input, grad_weight);
+by_processor! {
+    /// Backward pass of a block of rows, chunk by chunk, compiled like [`forward_block`].
+    fn backward_block(
+        d: Dims,
+        input: &[f32],
+        weight_t: &[f32],
+        grad_out: &[f32],
+        grad_input: &mut [f32],
+        grad_weight: &mut [f32],
+    ) => backward_block_generic
 }
 
 #[inline(always)]

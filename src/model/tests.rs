@@ -191,14 +191,7 @@ fn the_fused_recurrence_matches_candles_step_by_step_lstm_with_its_gradients() {
             projected.clone()
         };
         let reference = layer.unroll_reference(&expanded).unwrap();
-        let max_diff = (&fused - &reference)
-            .unwrap()
-            .abs()
-            .unwrap()
-            .max_all()
-            .unwrap()
-            .to_scalar::<f32>()
-            .unwrap();
+        let max_diff = max_abs_diff(&fused, &reference);
         assert!(max_diff < 1e-5, "forward differs by {max_diff}");
         // A loss that weighs every hidden state differently.
         let weights = candle_core::Tensor::randn(0f32, 1.0, fused.shape(), fused.device()).unwrap();
@@ -224,14 +217,7 @@ fn the_fused_recurrence_matches_candles_step_by_step_lstm_with_its_gradients() {
                 .unwrap()
                 .to_scalar::<f32>()
                 .unwrap();
-            let diff = (a - b)
-                .unwrap()
-                .abs()
-                .unwrap()
-                .max_all()
-                .unwrap()
-                .to_scalar::<f32>()
-                .unwrap();
+            let diff = max_abs_diff(a, b);
             assert!(
                 diff <= 1e-4 * scale.max(1.0),
                 "{what} gradient differs by {diff} (scale {scale})"
@@ -265,14 +251,19 @@ fn the_fused_recurrence_with_its_output_layer_matches_the_two_apart() {
             .unroll_constant_output(&projected, steps, &output)
             .unwrap();
         assert_eq!(fused.dims(), &[rows, steps, 7]);
-        let max_diff = (&fused - &apart)
-            .unwrap()
-            .abs()
-            .unwrap()
-            .max_all()
-            .unwrap()
-            .to_scalar::<f32>()
-            .unwrap();
+        let max_diff = max_abs_diff(&fused, &apart);
         assert!(max_diff < 1e-5, "fused output differs by {max_diff}");
     }
+}
+
+/// The largest absolute difference between two tensors of one shape.
+fn max_abs_diff(a: &candle_core::Tensor, b: &candle_core::Tensor) -> f32 {
+    (a - b)
+        .unwrap()
+        .abs()
+        .unwrap()
+        .max_all()
+        .unwrap()
+        .to_scalar::<f32>()
+        .unwrap()
 }
