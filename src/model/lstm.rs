@@ -41,13 +41,15 @@ impl Lstm {
         })
     }
 
-    /// The input projection of inputs (M, input) -> (M, 4 hidden), bias included.
-    pub fn project(&self, x: &Tensor) -> Result<Tensor> {
+    /// The input projection of inputs (M, input) -> (M, 4 hidden), bias included (`train`:
+    /// see [`add_bias`]).
+    pub fn project(&self, x: &Tensor, train: bool) -> Result<Tensor> {
         // The biases are added here, not summed once at construction: the variables change
         // in place while training and when weights are loaded.
         add_bias(
             &x.matmul(&self.weight_ih_t)?,
             &(&self.bias_ih + &self.bias_hh)?,
+            train,
         )
     }
 
@@ -62,6 +64,7 @@ impl Lstm {
         let per_mode = add_bias(
             &modes.matmul(&self.weight_ih_t.narrow(0, s, m)?)?,
             &(&self.bias_ih + &self.bias_hh)?,
+            false,
         )?;
         per_sample
             .unsqueeze(1)?
@@ -76,13 +79,13 @@ impl Lstm {
 
     /// Runs a sequence (B, T, input) from a zero state and returns the final hidden state
     /// (B, hidden).
-    pub fn last_hidden(&self, x: &Tensor) -> Result<Tensor> {
+    pub fn last_hidden(&self, x: &Tensor, train: bool) -> Result<Tensor> {
         let (b, t, input) = x.dims3()?;
         if t == 0 {
             return Tensor::zeros((b, self.hidden), x.dtype(), x.device());
         }
         let projected =
-            self.project(&x.reshape((b * t, input))?)?
+            self.project(&x.reshape((b * t, input))?, train)?
                 .reshape((b, t, 4 * self.hidden))?;
         let hidden = projected.apply_op2(&self.recurrent_weight()?, Recurrence { steps: t })?;
         hidden.narrow(1, t - 1, 1)?.squeeze(1)
@@ -153,12 +156,17 @@ impl Lstm {
 }
 
 /// A linear layer followed by leaky ReLU.
-pub fn linear_leaky(layer: &candle_nn::Linear, x: &Tensor, slope: f64) -> Result<Tensor> {
-    candle_nn::ops::leaky_relu(&dense(layer, x)?, slope)
+pub fn linear_leaky(
+    layer: &candle_nn::Linear,
+    x: &Tensor,
+    slope: f64,
+    train: bool,
+) -> Result<Tensor> {
+    candle_nn::ops::leaky_relu(&dense(layer, x, train)?, slope)
 }
 
 /// A linear layer over the last dimension of `x`, its bias added by [`add_bias`].
-pub fn dense(layer: &candle_nn::Linear, x: &Tensor) -> Result<Tensor> {
+pub fn dense(layer: &candle_nn::Linear, x: &Tensor, train: bool) -> Result<Tensor> {
     let Some(bias) = layer.bias() else {
         return layer.forward(x);
     };
@@ -168,6 +176,7 @@ pub fn dense(layer: &candle_nn::Linear, x: &Tensor) -> Result<Tensor> {
     let out = add_bias(
         &x.reshape((rows, features))?.matmul(&layer.weight().t()?)?,
         bias,
+        train,
     )?;
     let mut shape = dims;
     let last = shape.len() - 1;
@@ -175,11 +184,13 @@ pub fn dense(layer: &candle_nn::Linear, x: &Tensor) -> Result<Tensor> {
     out.reshape(shape)
 }
 
-/// `x` (N, C) plus `bias` (C) on every row. While gradients are tracked, as a rank-one
-/// matmul: its backward is a gemm, where `broadcast_add`'s is a strided sum over the rows that
-/// candle runs element by element; without them (inference) the plain broadcast is cheaper.
-pub fn add_bias(x: &Tensor, bias: &Tensor) -> Result<Tensor> {
-    if !(x.track_op() || bias.track_op()) {
+/// `x` (N, C) plus `bias` (C) on every row. For training, as a rank-one matmul: its backward
+/// is a gemm, where `broadcast_add`'s is a strided sum over the rows that candle runs element
+/// by element; otherwise (inference, and whenever nothing tracks gradients) the plain
+/// broadcast, one pass. The weights are variables, so that they always "track": the caller
+/// says whether a backward pass will follow.
+pub fn add_bias(x: &Tensor, bias: &Tensor, train: bool) -> Result<Tensor> {
+    if !(train && (x.track_op() || bias.track_op())) {
         return x.broadcast_add(bias);
     }
     let ones = Tensor::ones((x.dim(0)?, 1), x.dtype(), x.device())?;

@@ -173,15 +173,19 @@ impl Net {
         } else {
             ego
         };
-        let embedded = linear_leaky(&self.embed, &sequences, slope)?;
-        let hidden = self.encoder.last_hidden(&embedded)?;
+        let embedded = linear_leaky(&self.embed, &sequences, slope, train)?;
+        let hidden = self.encoder.last_hidden(&embedded, train)?;
         let ego_hidden = hidden.narrow(0, 0, b)?;
-        let ego = linear_leaky(&self.ego, &ego_hidden, slope)?;
+        let ego = linear_leaky(&self.ego, &ego_hidden, slope, train)?;
         let pooling = self.config.model.pooling;
         let pooled = if n > 0 {
             let neighbours = hidden.narrow(0, b, n)?;
-            let poses = dense(&self.pose, &batch.neighbour_pose.narrow(1, 0, d)?)?;
-            let features = dense(&self.pool_fc, &Tensor::cat(&[&neighbours, &poses], 1)?)?;
+            let poses = dense(&self.pose, &batch.neighbour_pose.narrow(1, 0, d)?, train)?;
+            let features = dense(
+                &self.pool_fc,
+                &Tensor::cat(&[&neighbours, &poses], 1)?,
+                train,
+            )?;
             let features = self.pool_bn.forward_t(&features, train)?.relu()?;
             // Features are >= 0 after the ReLU, so the zero row used for missing neighbours
             // never wins a max that has a real neighbour, and an ego with none gets zeros.
@@ -197,12 +201,12 @@ impl Net {
         let location_logits = self
             .location_head
             .as_ref()
-            .map(|h| dense(h, &context))
+            .map(|h| dense(h, &context, train))
             .transpose()?;
         let acceleration_logits = self
             .acceleration_head
             .as_ref()
-            .map(|h| dense(h, &context))
+            .map(|h| dense(h, &context, train))
             .transpose()?;
         Ok(Encoded {
             context,
@@ -224,7 +228,7 @@ impl Net {
             Some(one_hot) => Tensor::cat(&[context, one_hot], 1)?,
             None => context.clone(),
         };
-        self.decode_projected(&self.decoder.project(&input)?, train)
+        self.decode_projected(&self.decoder.project(&input, train)?, train)
     }
 
     /// Decodes every sample's context (B, C) under every mode's one-hot maneuvers (K,
@@ -240,6 +244,7 @@ impl Net {
             dense(
                 &self.output,
                 &self.decoder.unroll_constant(projected, steps)?,
+                true,
             )?
         } else {
             self.decoder

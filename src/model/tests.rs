@@ -158,7 +158,7 @@ fn random_lstm(
     .unwrap();
     let (b, t, i) = x.dims3().unwrap();
     let projected = layer
-        .project(&x.reshape((b * t, i)).unwrap())
+        .project(&x.reshape((b * t, i)).unwrap(), true)
         .unwrap()
         .reshape((b, t, 4 * hidden))
         .unwrap();
@@ -245,8 +245,12 @@ fn the_fused_recurrence_with_its_output_layer_matches_the_two_apart() {
         let vb = candle_nn::VarBuilder::from_varmap(&vars, candle_core::DType::F32, &device);
         let output = candle_nn::linear(hidden, 7, vb).unwrap();
         let projected = projected.squeeze(1).unwrap();
-        let apart =
-            lstm::dense(&output, &layer.unroll_constant(&projected, steps).unwrap()).unwrap();
+        let apart = lstm::dense(
+            &output,
+            &layer.unroll_constant(&projected, steps).unwrap(),
+            false,
+        )
+        .unwrap();
         let fused = layer
             .unroll_constant_output(&projected, steps, &output)
             .unwrap();
