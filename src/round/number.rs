@@ -29,21 +29,6 @@ pub fn write_fixed4(out: &mut Vec<u8>, value: f64) {
     }
 }
 
-/// Appends a non-negative integer in decimal, like `value.to_string()`.
-pub fn write_uint(out: &mut Vec<u8>, mut value: u64) {
-    let mut digits = [0u8; 20];
-    let mut n = 0;
-    loop {
-        digits[n] = b'0' + (value % 10) as u8;
-        value /= 10;
-        n += 1;
-        if value == 0 {
-            break;
-        }
-    }
-    out.extend(digits[..n].iter().rev());
-}
-
 /// Appends `value` in its shortest form that reads back exactly.
 pub fn write_shortest(out: &mut Vec<u8>, value: f64) {
     out.extend_from_slice(format!("{value}").as_bytes());
@@ -90,15 +75,6 @@ mod tests {
             1e9 + 0.12345,
         ] {
             assert_eq!(fixed4(v), format!("{v:.4}"), "{v}");
-        }
-    }
-
-    #[test]
-    fn uint_matches_to_string() {
-        for v in [0u64, 7, 10, 99, 100, 12345, u64::from(u32::MAX), u64::MAX] {
-            let mut out = Vec::new();
-            write_uint(&mut out, v);
-            assert_eq!(String::from_utf8(out).unwrap(), v.to_string());
         }
     }
 

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use super::dataset::RecordingFiles;
 use super::error::RoundError;
-use super::number::{write_fixed4, write_shortest, write_uint};
+use super::number::{write_fixed4, write_shortest};
 use super::schema::{RECORDING_META_COLUMNS, TRACKS_COLUMNS, TRACKS_META_COLUMNS, header_line};
 use super::{Recording, RecordingMeta};
 
@@ -94,15 +94,16 @@ fn tracks_csv(recording: &Recording) -> Vec<u8> {
         .map(|&start| {
             let end = (start + CSV_BLOCK_ROWS).min(tracks.len());
             let mut out = Vec::with_capacity((end - start) * 140);
+            let mut integer = itoa::Buffer::new();
             for row in start..end {
-                write_uint(&mut out, u64::from(id));
+                out.extend_from_slice(integer.format(id).as_bytes());
                 for value in [
                     tracks.track_id[row],
                     tracks.frame[row],
                     tracks.track_lifetime[row],
                 ] {
                     out.push(b',');
-                    write_uint(&mut out, u64::from(value));
+                    out.extend_from_slice(integer.format(value).as_bytes());
                 }
                 for column in &floats {
                     out.push(b',');
