@@ -31,7 +31,7 @@ static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 const MI_OPTION_PURGE_DELAY: libmimalloc_sys::mi_option_t = 15;
 
 /// Keeps the pages the allocator frees instead of handing them back to the kernel after
-/// 10 ms: the predictor allocates and frees tensors of several megabytes every step,, and fresh
+/// 10 ms: the predictor allocates and frees tensors of several megabytes every step, and fresh
 /// pages cost page faults and zeroing every time (10-25 % of a training step). Process wide
 /// and idempotent; the resident memory stays at its peak instead.
 pub fn keep_freed_pages() {

@@ -187,7 +187,7 @@ pub fn dense(layer: &candle_nn::Linear, x: &Tensor, train: bool) -> Result<Tenso
 /// `x` (N, C) plus `bias` (C) on every row. For training, as a rank-one matmul: its backward
 /// is a gemm, where `broadcast_add`'s is a strided sum over the rows that candle runs element
 /// by element; otherwise (inference, and whenever nothing tracks gradients) the plain
-/// broadcast, one pass. The weights are variables, so that they always "track": the caller
+/// broadcast, one pass. The weights are variables and so always "track": the caller
 /// says whether a backward pass will follow.
 pub fn add_bias(x: &Tensor, bias: &Tensor, train: bool) -> Result<Tensor> {
     if !(train && (x.track_op() || bias.track_op())) {
