@@ -8,7 +8,7 @@
 use candle_core::{Module, Result, Tensor};
 use candle_nn::{Init, VarBuilder};
 
-use super::recurrence::{Recurrence, RecurrenceOutput};
+use super::recurrence::{Recurrence, RecurrenceLast, RecurrenceOutput};
 
 /// One LSTM layer.
 #[derive(Debug, Clone)]
@@ -83,6 +83,17 @@ impl Lstm {
         let (b, t, input) = x.dims3()?;
         if t == 0 {
             return Tensor::zeros((b, self.hidden), x.dtype(), x.device());
+        }
+        if !train {
+            // Inference: projection, recurrence and the last state in one operation.
+            let bias = (&self.bias_ih + &self.bias_hh)?.detach().unsqueeze(0)?;
+            let input_weight =
+                Tensor::cat(&[&self.weight_ih_t.detach(), &bias], 0)?.contiguous()?;
+            return x.detach().contiguous()?.apply_op3(
+                &self.recurrent_weight()?.detach(),
+                &input_weight,
+                RecurrenceLast,
+            );
         }
         let projected =
             self.project(&x.reshape((b * t, input))?, train)?

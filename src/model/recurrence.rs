@@ -140,10 +140,38 @@ impl Dims {
         if self.constant { 1 } else { self.steps }
     }
 
-    /// Values per row and step of the result: the hidden state, or the output layer's.
-    fn out_width(&self, output: Option<&[f32]>) -> usize {
-        output.map_or(self.hidden, |w| w.len() / (self.hidden + 1))
+    /// Values of one row of the input: projected (input steps, 4 hidden) or, with an input
+    /// weight, raw (steps, input width).
+    fn input_row(&self, plan: Plan) -> usize {
+        match plan.input_weight {
+            Some(w) => self.steps * (w.len() / (4 * self.hidden) - 1),
+            None => self.input_steps() * 4 * self.hidden,
+        }
     }
+
+    /// Values of one row of the result: every hidden state, the last one only, or the output
+    /// layer at every step.
+    fn out_row(&self, plan: Plan) -> usize {
+        match (plan.output, plan.last_only) {
+            (Some(w), _) => self.steps * (w.len() / (self.hidden + 1)),
+            (None, true) => self.hidden,
+            (None, false) => self.steps * self.hidden,
+        }
+    }
+}
+
+/// What a forward pass reads besides the recurrent weight, and what it writes.
+#[derive(Debug, Clone, Copy, Default)]
+struct Plan<'a> {
+    /// The input weight transposed with the summed biases as a last row (input width + 1,
+    /// 4 hidden): the input is then raw (rows, steps, input width) and projected step by
+    /// step, in the cache; without it the input is already projected.
+    input_weight: Option<&'a [f32]>,
+    /// The output layer's weight transposed with its bias as a last row (hidden + 1,
+    /// outputs): the result is then the output layer at every step.
+    output: Option<&'a [f32]>,
+    /// The result is the last hidden state only (rows, hidden).
+    last_only: bool,
 }
 
 /// Rows run through the whole sequence together: their gates, cells and hidden states stay
@@ -157,26 +185,28 @@ struct Trace {
     cells: Vec<f32>,
 }
 
-/// Runs one chunk of rows through every step; writes its hidden states (rows, steps,
-/// hidden) into `out`, or with `output` (the output layer's weight (hidden, outputs) and its
-/// bias as one more row) the output layer of every hidden state (rows, steps, outputs).
-/// `input` is the chunk's projected input (rows, input steps, 4 hidden).
+/// Runs one chunk of rows through every step and writes what `plan` asks for into `out`:
+/// every hidden state (rows, steps, hidden), the last (rows, hidden), or the output layer of
+/// every hidden state (rows, steps, outputs). `input` is the chunk's input as the plan says.
 #[inline(always)]
 fn forward_chunk(
     d: Dims,
     input: &[f32],
     weight_t: &[f32],
-    output: Option<&[f32]>,
+    plan: Plan,
     out: &mut [f32],
     mut trace: Option<&mut Trace>,
 ) {
     let (m, h) = (d.rows, d.hidden);
     let g4 = 4 * h;
+    let output = plan.output;
     let outputs = output.map_or(0, |w| w.len() / (h + 1));
+    let width = plan.input_weight.map_or(0, |w| w.len() / g4 - 1);
     let mut gates = vec![0.0f32; m * g4];
     let mut cell = vec![0.0f32; m * h];
     let mut hidden = vec![0.0f32; m * h];
     let mut projected = vec![0.0f32; m * outputs];
+    let mut step_input = vec![0.0f32; m * width];
     for t in 0..d.steps {
         let at = d.input_at(t);
         // The recurrent term (none from the zero state), then the input added in the
@@ -192,8 +222,28 @@ fn forward_chunk(
                 false,
             );
         }
+        if let Some(w) = plan.input_weight {
+            // This step's raw inputs, projected here and added to the recurrent term.
+            for r in 0..m {
+                step_input[r * width..(r + 1) * width]
+                    .copy_from_slice(&input[(r * d.steps + t) * width..][..width]);
+            }
+            gemm(
+                (m, g4, width),
+                &step_input,
+                Read::Plain,
+                &w[..width * g4],
+                Read::Plain,
+                &mut gates,
+                t > 0,
+            );
+        }
         for r in 0..m {
-            let src = &input[(r * d.input_steps() + at) * g4..][..g4];
+            let src = match plan.input_weight {
+                // The biases, the same for every row.
+                Some(w) => &w[width * g4..],
+                None => &input[(r * d.input_steps() + at) * g4..][..g4],
+            };
             let g = &mut gates[r * g4..(r + 1) * g4];
             activate(g, src, h);
             let g = &gates[r * g4..(r + 1) * g4];
@@ -204,8 +254,10 @@ fn forward_chunk(
                 c[k] = f[k] * c[k] + i[k] * gg[k];
                 hr[k] = o[k] * tanh(c[k]);
             }
-            if output.is_none() {
+            if output.is_none() && !plan.last_only {
                 out[(r * d.steps + t) * h..][..h].copy_from_slice(hr);
+            } else if plan.last_only && t + 1 == d.steps {
+                out[r * h..(r + 1) * h].copy_from_slice(hr);
             }
         }
         if let Some(w) = output {
@@ -280,29 +332,22 @@ by_processor! {
         d: Dims,
         input: &[f32],
         weight_t: &[f32],
-        output: Option<&[f32]>,
+        plan: Plan,
         out: &mut [f32],
     ) => forward_block_generic
 }
 
 #[inline(always)]
-fn forward_block_generic(
-    d: Dims,
-    input: &[f32],
-    weight_t: &[f32],
-    output: Option<&[f32]>,
-    out: &mut [f32],
-) {
-    let (g4, ti) = (4 * d.hidden, d.input_steps());
-    let width = d.out_width(output);
+fn forward_block_generic(d: Dims, input: &[f32], weight_t: &[f32], plan: Plan, out: &mut [f32]) {
+    let (input_row, out_row) = (d.input_row(plan), d.out_row(plan));
     for c in chunks(d.rows) {
         let chunk = Dims { rows: c.len(), ..d };
         forward_chunk(
             chunk,
-            &input[c.start * ti * g4..c.end * ti * g4],
+            &input[c.start * input_row..c.end * input_row],
             weight_t,
-            output,
-            &mut out[c.start * d.steps * width..c.end * d.steps * width],
+            plan,
+            &mut out[c.start * out_row..c.end * out_row],
             None,
         );
     }
@@ -328,7 +373,14 @@ fn backward_chunk(
         gates: vec![0.0; d.steps * m * g4],
         cells: vec![0.0; d.steps * m * h],
     };
-    forward_chunk(d, input, weight_t, None, &mut out, Some(&mut trace));
+    forward_chunk(
+        d,
+        input,
+        weight_t,
+        Plan::default(),
+        &mut out,
+        Some(&mut trace),
+    );
     let mut dh_next = vec![0.0f32; m * h];
     let mut dc = vec![0.0f32; m * h];
     let mut dgates = vec![0.0f32; m * g4];
@@ -438,26 +490,25 @@ fn blocks(rows: usize) -> Vec<std::ops::Range<usize>> {
 }
 
 /// Runs the forward pass of every row, blocks of rows on the thread pool.
-fn run_forward(d: Dims, input: &[f32], weight: &[f32], output: Option<&[f32]>) -> Vec<f32> {
-    let (g4, ti) = (4 * d.hidden, d.input_steps());
-    let width = d.out_width(output);
-    let mut out = vec![0.0f32; d.rows * d.steps * width];
+fn run_forward(d: Dims, input: &[f32], weight: &[f32], plan: Plan) -> Vec<f32> {
+    let (input_row, out_row) = (d.input_row(plan), d.out_row(plan));
+    let mut out = vec![0.0f32; d.rows * out_row];
     let parts = blocks(d.rows);
     if parts.len() <= 1 {
         // One block (small batches): run here, without handing work to the pool.
-        forward_block(d, input, weight, output, &mut out);
+        forward_block(d, input, weight, plan, &mut out);
     } else {
         rayon::scope(|scope| {
             let mut rest = out.as_mut_slice();
             for part in &parts {
-                let (mine, tail) = rest.split_at_mut(part.len() * d.steps * width);
+                let (mine, tail) = rest.split_at_mut(part.len() * out_row);
                 rest = tail;
                 let block = Dims {
                     rows: part.len(),
                     ..d
                 };
-                let input = &input[part.start * ti * g4..part.end * ti * g4];
-                scope.spawn(move |_| forward_block(block, input, weight, output, mine));
+                let input = &input[part.start * input_row..part.end * input_row];
+                scope.spawn(move |_| forward_block(block, input, weight, plan, mine));
             }
         });
     }
@@ -500,11 +551,70 @@ impl CustomOp3 for RecurrenceOutput {
         let input = contiguous_f32(s1, l1, "the projected input")?;
         let weight = contiguous_f32(s2, l2, "the recurrent weight")?;
         let output = contiguous_f32(s3, l3, "the output weight")?;
-        let out = run_forward(d, input, weight, Some(output));
+        let plan = Plan {
+            output: Some(output),
+            ..Plan::default()
+        };
+        let out = run_forward(d, input, weight, plan);
         Ok((
             CpuStorage::F32(out),
             Shape::from((d.rows, d.steps, outputs)),
         ))
+    }
+}
+
+/// The input projection, the recurrence and the last hidden state in one operation, for
+/// inference only (no backward pass): (raw input (rows, steps, width), the recurrent weight
+/// transposed (hidden, 4 hidden), the input weight transposed with the summed biases as a last
+/// row (width + 1, 4 hidden)) -> the last hidden state (rows, hidden). Neither the projected
+/// input nor the earlier hidden states are ever written out.
+#[derive(Debug, Clone, Copy)]
+pub struct RecurrenceLast;
+
+impl CustomOp3 for RecurrenceLast {
+    fn name(&self) -> &'static str {
+        "lstm-recurrence-last"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+        s3: &CpuStorage,
+        l3: &Layout,
+    ) -> Result<(CpuStorage, Shape)> {
+        let (rows, steps, width) = l1.shape().dims3()?;
+        let (hidden, g4) = l2.shape().dims2()?;
+        if g4 != 4 * hidden || l3.shape().dims2()? != (width + 1, g4) {
+            candle_core::bail!(
+                "lstm recurrence last: input {:?}, recurrent weight {:?} and input weight {:?} do not fit",
+                l1.shape(),
+                l2.shape(),
+                l3.shape()
+            );
+        }
+        let d = Dims {
+            rows,
+            steps,
+            hidden,
+            constant: false,
+        };
+        let input = contiguous_f32(s1, l1, "the input")?;
+        let weight = contiguous_f32(s2, l2, "the recurrent weight")?;
+        let input_weight = contiguous_f32(s3, l3, "the input weight")?;
+        let plan = Plan {
+            input_weight: Some(input_weight),
+            last_only: true,
+            ..Plan::default()
+        };
+        let out = if steps == 0 {
+            vec![0.0; rows * hidden]
+        } else {
+            run_forward(d, input, weight, plan)
+        };
+        Ok((CpuStorage::F32(out), Shape::from((rows, hidden))))
     }
 }
 
@@ -566,7 +676,7 @@ impl CustomOp2 for Recurrence {
         let d = self.dims(l1.shape(), l2.shape())?;
         let input = contiguous_f32(s1, l1, "the projected input")?;
         let weight = contiguous_f32(s2, l2, "the recurrent weight")?;
-        let out = run_forward(d, input, weight, None);
+        let out = run_forward(d, input, weight, Plan::default());
         Ok((
             CpuStorage::F32(out),
             Shape::from((d.rows, d.steps, d.hidden)),

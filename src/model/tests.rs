@@ -271,3 +271,19 @@ fn max_abs_diff(a: &candle_core::Tensor, b: &candle_core::Tensor) -> f32 {
         .to_scalar::<f32>()
         .unwrap()
 }
+
+#[test]
+fn the_fused_projection_recurrence_and_last_state_match_the_steps_apart() {
+    let device = candle_core::Device::Cpu;
+    for (rows, steps, width, hidden) in [(200, 13, 16, 32), (3, 1, 5, 8), (70, 4, 3, 16)] {
+        let vars = candle_nn::VarMap::new();
+        let vb = candle_nn::VarBuilder::from_varmap(&vars, candle_core::DType::F32, &device);
+        let layer = lstm::Lstm::new(width, hidden, vb).unwrap();
+        let x = candle_core::Tensor::randn(0f32, 1.5, (rows, steps, width), &device).unwrap();
+        let apart = layer.last_hidden(&x, true).unwrap();
+        let fused = layer.last_hidden(&x, false).unwrap();
+        assert_eq!(fused.dims(), &[rows, hidden]);
+        let max_diff = max_abs_diff(&fused, &apart);
+        assert!(max_diff < 1e-5, "fused last state differs by {max_diff}");
+    }
+}
