@@ -231,25 +231,25 @@ impl Net {
         self.decode_projected(&self.decoder.project(&input, train)?, train)
     }
 
-    /// Decodes every sample's context (B, C) under every mode's one-hot maneuvers (K,
-    /// locations + accelerations), for inference: (B * K) rows, row b * K + k.
-    pub fn decode_modes(&self, context: &Tensor, mode_one_hot: &Tensor) -> Result<Decoded> {
-        self.decode_projected(&self.decoder.project_pairs(context, mode_one_hot)?, false)
+    /// For inference, the decoder's raw output (B * K, steps, 2 dims + 1: mean, log sigma,
+    /// rho before its tanh) for every sample's context (B, C) under every mode's one-hot
+    /// maneuvers (K, locations + accelerations), row b * K + k; without maneuvers (`None`),
+    /// K = 1.
+    pub fn decode_modes_raw(
+        &self,
+        context: &Tensor,
+        mode_one_hot: Option<&Tensor>,
+    ) -> Result<Tensor> {
+        let projected = match mode_one_hot {
+            Some(one_hot) => self.decoder.project_pairs(context, one_hot)?,
+            None => self.decoder.project(context, false)?,
+        };
+        self.decode_output(&projected, false)
     }
 
     /// The decoder from its projected input (M, 4 hidden) on.
     fn decode_projected(&self, projected: &Tensor, train: bool) -> Result<Decoded> {
-        let steps = self.config.method.future_steps;
-        let out = if train {
-            dense(
-                &self.output,
-                &self.decoder.unroll_constant(projected, steps)?,
-                true,
-            )?
-        } else {
-            self.decoder
-                .unroll_constant_output(projected, steps, &self.output)?
-        };
+        let out = self.decode_output(projected, train)?;
         let d = self.config.variant.dims();
         Ok(Decoded {
             mean: out.narrow(D::Minus1, 0, d)?,
@@ -259,6 +259,21 @@ impl Net {
                 .squeeze(D::Minus1)?
                 .tanh()?
                 * self.config.model.rho_bound)?,
+        })
+    }
+
+    /// The recurrence and the output layer: (M, steps, 2 dims + 1).
+    fn decode_output(&self, projected: &Tensor, train: bool) -> Result<Tensor> {
+        let steps = self.config.method.future_steps;
+        Ok(if train {
+            dense(
+                &self.output,
+                &self.decoder.unroll_constant(projected, steps)?,
+                true,
+            )?
+        } else {
+            self.decoder
+                .unroll_constant_output(projected, steps, &self.output)?
         })
     }
 

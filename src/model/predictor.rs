@@ -3,7 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
-use candle_core::{D, DType, Device, IndexOp, Tensor};
+use candle_core::{D, DType, Device, Tensor};
 use candle_nn::{VarBuilder, VarMap, ops::softmax_last_dim};
 use rand::{RngExt, SeedableRng, rngs::ChaCha8Rng};
 
@@ -372,12 +372,14 @@ impl Predictor {
         let b = encoded.context.dim(0)?;
         let steps = self.config.method.future_steps;
         let d = variant.dims();
-        let (modes, decoded, probability, location, acceleration) = if variant.uses_maneuvers() {
+        let (modes, raw, probability, location, acceleration) = if variant.uses_maneuvers() {
             let k = self.config.num_modes();
             let (mode_location, mode_acceleration) = self.net.mode_maneuvers(&self.device)?;
             let one_hot = self.net.one_hot(&mode_location, &mode_acceleration)?;
             // Every sample under every mode: (B*K) decoder rows.
-            let decoded = self.net.decode_modes(&encoded.context, &one_hot)?;
+            let raw = self
+                .net
+                .decode_modes_raw(&encoded.context, Some(&one_hot))?;
             let (Some(l), Some(a)) = (&encoded.location_logits, &encoded.acceleration_logits)
             else {
                 return Err(ModelError::Missing("maneuver heads".into()));
@@ -391,39 +393,71 @@ impl Predictor {
                 .reshape((b, k))?;
             (
                 k,
-                decoded,
-                probability,
+                raw,
+                probability.flatten_all()?.to_vec1()?,
                 pl.flatten_all()?.to_vec1()?,
                 pa.flatten_all()?.to_vec1()?,
             )
         } else {
-            let decoded = self.net.decode(&encoded.context, None, false)?;
-            (
-                1,
-                decoded,
-                Tensor::ones((b, 1), DType::F32, &self.device)?,
-                Vec::new(),
-                Vec::new(),
-            )
+            let raw = self.net.decode_modes_raw(&encoded.context, None)?;
+            (1, raw, vec![1.0; b], Vec::new(), Vec::new())
         };
-        let mut mean = decoded.mean.reshape((b, modes, steps, d))?;
-        if d == 2 {
-            mean = Tensor::cat(&[&mean, &mean.i((.., .., .., 0..1))?.zeros_like()?], 3)?;
-        }
-        if let Some(anchors) = &self.anchor_tensor {
-            mean = mean.broadcast_add(&anchors.unsqueeze(0)?)?;
-        }
+        let anchors: Option<Vec<f32>> = self
+            .anchor_tensor
+            .as_ref()
+            .map(|a| a.flatten_all()?.to_vec1())
+            .transpose()?;
+        let (mean, sigma, rho) = mixture_from_raw(
+            &raw.flatten_all()?.to_vec1()?,
+            modes,
+            steps,
+            d,
+            anchors.as_deref(),
+            self.config.model.rho_bound as f32,
+        );
         Ok(Prediction {
             batch: b,
             modes,
             steps,
             dims: d,
-            mean: mean.flatten_all()?.to_vec1()?,
-            sigma: decoded.sigma.flatten_all()?.to_vec1()?,
-            rho: decoded.rho.flatten_all()?.to_vec1()?,
-            probability: probability.flatten_all()?.to_vec1()?,
+            mean,
+            sigma,
+            rho,
+            probability,
             location,
             acceleration,
         })
     }
+}
+
+/// The decoder's raw output rows (B * K, steps, 2 d + 1) as the mixture's parameters, in one
+/// pass: mode means with their anchor added (K, steps, 3; heading 0 for 2-D), standard
+/// deviations exp(log sigma), correlations `rho_bound` tanh(.) -- the same arithmetic as
+/// [`Decoded`] in f32, so the same numbers.
+fn mixture_from_raw(
+    raw: &[f32],
+    modes: usize,
+    steps: usize,
+    d: usize,
+    anchors: Option<&[f32]>,
+    rho_bound: f32,
+) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
+    let width = 2 * d + 1;
+    let points = raw.len() / width;
+    let (mut mean, mut sigma, mut rho) = (
+        Vec::with_capacity(points * 3),
+        Vec::with_capacity(points * d),
+        Vec::with_capacity(points),
+    );
+    for (i, o) in raw.chunks_exact(width).enumerate() {
+        let (k, s) = ((i / steps) % modes, i % steps);
+        let anchor = anchors.map(|a| &a[(k * steps + s) * 3..][..3]);
+        for j in 0..3 {
+            let v = if j < d { o[j] } else { 0.0 };
+            mean.push(anchor.map_or(v, |a| v + a[j]));
+        }
+        sigma.extend(o[d..2 * d].iter().map(|v| v.exp()));
+        rho.push(o[2 * d].tanh() * rho_bound);
+    }
+    (mean, sigma, rho)
 }
