@@ -744,6 +744,56 @@ mod tests {
     }
 
     #[test]
+    fn the_processor_specific_recurrence_equals_the_baseline_build() {
+        // `forward_block` runs the variant for this processor (AVX-512 or AVX2 where there
+        // is one); `forward_block_generic` called from here is compiled for the baseline.
+        let (rows, steps, hidden, width) = (70, 6, 16, 5);
+        let d = Dims {
+            rows,
+            steps,
+            hidden,
+            constant: false,
+        };
+        let wave = |n: usize, scale: f32| -> Vec<f32> {
+            (0..n).map(|i| scale * ((i as f32) * 0.37).sin()).collect()
+        };
+        let input = wave(rows * steps * 4 * hidden, 1.3);
+        let raw = wave(rows * steps * width, 1.0);
+        let weight = wave(hidden * 4 * hidden, 0.3);
+        let input_weight = wave((width + 1) * 4 * hidden, 0.4);
+        let output = wave((hidden + 1) * 7, 0.5);
+        let plans = [
+            Plan::default(),
+            Plan {
+                output: Some(&output),
+                ..Plan::default()
+            },
+            Plan {
+                input_weight: Some(&input_weight),
+                last_only: true,
+                ..Plan::default()
+            },
+        ];
+        for plan in plans {
+            let x = if plan.input_weight.is_some() {
+                &raw
+            } else {
+                &input
+            };
+            let mut here = vec![0.0; rows * d.out_row(plan)];
+            let mut baseline = vec![0.0; rows * d.out_row(plan)];
+            forward_block(d, x, &weight, plan, &mut here);
+            forward_block_generic(d, x, &weight, plan, &mut baseline);
+            let diff = here
+                .iter()
+                .zip(&baseline)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0f32, f32::max);
+            assert!(diff < 1e-5, "{plan:?}: the builds differ by {diff}");
+        }
+    }
+
+    #[test]
     fn blocks_cover_every_row_once() {
         for rows in [0, 1, 95, 96, 97, 500, 3072] {
             let b = blocks(rows);
