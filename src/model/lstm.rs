@@ -8,7 +8,7 @@
 use candle_core::{Module, Result, Tensor};
 use candle_nn::{Init, VarBuilder};
 
-use super::recurrence::{Recurrence, RecurrenceLast, RecurrenceOutput};
+use super::recurrence::{EmbedWeights, Recurrence, RecurrenceLast, RecurrenceOutput};
 
 /// One LSTM layer.
 #[derive(Debug, Clone)]
@@ -86,20 +86,54 @@ impl Lstm {
         }
         if !train {
             // Inference: projection, recurrence and the last state in one operation.
-            let bias = (&self.bias_ih + &self.bias_hh)?.detach().unsqueeze(0)?;
-            let input_weight =
-                Tensor::cat(&[&self.weight_ih_t.detach(), &bias], 0)?.contiguous()?;
-            return x.detach().contiguous()?.apply_op3(
-                &self.recurrent_weight()?.detach(),
-                &input_weight,
-                RecurrenceLast,
-            );
+            return self.last_hidden_fused(x, RecurrenceLast::default());
         }
         let projected =
             self.project(&x.reshape((b * t, input))?, train)?
                 .reshape((b, t, 4 * self.hidden))?;
         let hidden = projected.apply_op2(&self.recurrent_weight()?, Recurrence { steps: t })?;
         hidden.narrow(1, t - 1, 1)?.squeeze(1)
+    }
+
+    /// [`Lstm::last_hidden`] of `embed` (a linear layer followed by leaky ReLU with
+    /// `slope`) applied to every step of raw sequences (B, T, raw). For inference the
+    /// embedding runs inside the fused recurrence, step by step, and the embedded sequences
+    /// are never written out.
+    pub fn last_hidden_embedded(
+        &self,
+        x: &Tensor,
+        embed: &candle_nn::Linear,
+        slope: f64,
+        train: bool,
+    ) -> Result<Tensor> {
+        let (_, t, _) = x.dims3()?;
+        if train || t == 0 {
+            return self.last_hidden(&linear_leaky(embed, x, slope, train)?, train);
+        }
+        let weight = embed.weight().detach().t()?;
+        let width = weight.dim(1)?;
+        let bias = match embed.bias() {
+            Some(bias) => bias.detach().unsqueeze(0)?,
+            None => Tensor::zeros((1, width), weight.dtype(), weight.device())?,
+        };
+        let augmented = Tensor::cat(&[&weight, &bias], 0)?;
+        let op = RecurrenceLast {
+            embed: Some(EmbedWeights {
+                weight: augmented.flatten_all()?.to_vec1()?,
+                width,
+                slope: slope as f32,
+            }),
+        };
+        self.last_hidden_fused(x, op)
+    }
+
+    /// The fused inference path of [`Lstm::last_hidden`] with `op`'s embedding, if any.
+    fn last_hidden_fused(&self, x: &Tensor, op: RecurrenceLast) -> Result<Tensor> {
+        let bias = (&self.bias_ih + &self.bias_hh)?.detach().unsqueeze(0)?;
+        let input_weight = Tensor::cat(&[&self.weight_ih_t.detach(), &bias], 0)?.contiguous()?;
+        x.detach()
+            .contiguous()?
+            .apply_op3(&self.recurrent_weight()?.detach(), &input_weight, op)
     }
 
     /// Runs `steps` steps whose input projection is the same at every step (M, 4 hidden) and

@@ -173,8 +173,9 @@ impl Net {
         } else {
             ego
         };
-        let embedded = linear_leaky(&self.embed, &sequences, slope, train)?;
-        let hidden = self.encoder.last_hidden(&embedded, train)?;
+        let hidden = self
+            .encoder
+            .last_hidden_embedded(&sequences, &self.embed, slope, train)?;
         let ego_hidden = hidden.narrow(0, 0, b)?;
         let ego = linear_leaky(&self.ego, &ego_hidden, slope, train)?;
         let pooling = self.config.model.pooling;

@@ -143,9 +143,10 @@ impl Dims {
     /// Values of one row of the input: projected (input steps, 4 hidden) or, with an input
     /// weight, raw (steps, input width).
     fn input_row(&self, plan: Plan) -> usize {
-        match plan.input_weight {
-            Some(w) => self.steps * (w.len() / (4 * self.hidden) - 1),
-            None => self.input_steps() * 4 * self.hidden,
+        match (plan.embed, plan.input_weight) {
+            (Some(e), Some(_)) => self.steps * e.raw_width(),
+            (_, Some(w)) => self.steps * (w.len() / (4 * self.hidden) - 1),
+            (_, None) => self.input_steps() * 4 * self.hidden,
         }
     }
 
@@ -160,9 +161,47 @@ impl Dims {
     }
 }
 
+/// A linear layer followed by leaky ReLU, applied to the raw input of every step before its
+/// projection (the model's input embedding).
+#[derive(Debug, Clone, Copy)]
+struct Embed<'a> {
+    /// The weight transposed with the bias as a last row (raw width + 1, embedded width).
+    weight: &'a [f32],
+    /// The embedded width.
+    width: usize,
+    /// The leaky ReLU's slope for negative values.
+    slope: f32,
+}
+
+impl Embed<'_> {
+    fn raw_width(&self) -> usize {
+        self.weight.len() / self.width - 1
+    }
+
+    /// Embeds one step's raw values `x` into `out` (the embedded width): the products summed
+    /// in order, then the bias, then the leaky ReLU, as candle's matmul, bias and
+    /// `leaky_relu` compute it.
+    #[inline(always)]
+    fn apply(&self, x: &[f32], out: &mut [f32]) {
+        let (weight, bias) = self.weight.split_at(x.len() * self.width);
+        out.fill(0.0);
+        for (k, &v) in x.iter().enumerate() {
+            let row = &weight[k * self.width..(k + 1) * self.width];
+            out.iter_mut().zip(row).for_each(|(o, w)| *o += v * w);
+        }
+        for (o, b) in out.iter_mut().zip(bias) {
+            let y = *o + b;
+            *o = if y > 0.0 { y } else { y * self.slope };
+        }
+    }
+}
+
 /// What a forward pass reads besides the recurrent weight, and what it writes.
 #[derive(Debug, Clone, Copy, Default)]
 struct Plan<'a> {
+    /// With an input weight: the raw input (rows, steps, raw width) is first embedded step by
+    /// step (in the cache), then projected.
+    embed: Option<Embed<'a>>,
     /// The input weight transposed with the summed biases as a last row (input width + 1,
     /// 4 hidden): the input is then raw (rows, steps, input width) and projected step by
     /// step, in the cache; without it the input is already projected.
@@ -224,9 +263,22 @@ fn forward_chunk(
         }
         if let Some(w) = plan.input_weight {
             // This step's raw inputs, projected here and added to the recurrent term.
-            for r in 0..m {
-                step_input[r * width..(r + 1) * width]
-                    .copy_from_slice(&input[(r * d.steps + t) * width..][..width]);
+            match plan.embed {
+                Some(e) => {
+                    let raw = e.raw_width();
+                    for r in 0..m {
+                        e.apply(
+                            &input[(r * d.steps + t) * raw..][..raw],
+                            &mut step_input[r * width..(r + 1) * width],
+                        );
+                    }
+                }
+                None => {
+                    for r in 0..m {
+                        step_input[r * width..(r + 1) * width]
+                            .copy_from_slice(&input[(r * d.steps + t) * width..][..width]);
+                    }
+                }
             }
             gemm(
                 (m, g4, width),
@@ -568,8 +620,24 @@ impl CustomOp3 for RecurrenceOutput {
 /// transposed (hidden, 4 hidden), the input weight transposed with the summed biases as a last
 /// row (width + 1, 4 hidden)) -> the last hidden state (rows, hidden). Neither the projected
 /// input nor the earlier hidden states are ever written out.
-#[derive(Debug, Clone, Copy)]
-pub struct RecurrenceLast;
+#[derive(Debug, Clone, Default)]
+pub struct RecurrenceLast {
+    /// An input embedding (linear + leaky ReLU) applied first, step by step: the raw input is
+    /// then (rows, steps, raw width) and the input weight's width is the embedding's.
+    pub embed: Option<EmbedWeights>,
+}
+
+/// The weights of an input embedding fused into [`RecurrenceLast`].
+#[derive(Debug, Clone)]
+pub struct EmbedWeights {
+    /// The weight transposed with the bias as a last row (raw width + 1, embedded width),
+    /// row-major.
+    pub weight: Vec<f32>,
+    /// The embedded width.
+    pub width: usize,
+    /// The leaky ReLU's slope for negative values.
+    pub slope: f32,
+}
 
 impl CustomOp3 for RecurrenceLast {
     fn name(&self) -> &'static str {
@@ -585,8 +653,22 @@ impl CustomOp3 for RecurrenceLast {
         s3: &CpuStorage,
         l3: &Layout,
     ) -> Result<(CpuStorage, Shape)> {
-        let (rows, steps, width) = l1.shape().dims3()?;
+        let (rows, steps, raw) = l1.shape().dims3()?;
         let (hidden, g4) = l2.shape().dims2()?;
+        let embed = self.embed.as_ref().map(|e| Embed {
+            weight: &e.weight,
+            width: e.width,
+            slope: e.slope,
+        });
+        if let Some(e) = embed
+            && (e.width == 0 || e.weight.len() != (raw + 1) * e.width)
+        {
+            candle_core::bail!(
+                "lstm recurrence last: an embedding of {} values for a raw width of {raw}",
+                e.weight.len()
+            );
+        }
+        let width = embed.map_or(raw, |e| e.width);
         if g4 != 4 * hidden || l3.shape().dims2()? != (width + 1, g4) {
             candle_core::bail!(
                 "lstm recurrence last: input {:?}, recurrent weight {:?} and input weight {:?} do not fit",
@@ -605,6 +687,7 @@ impl CustomOp3 for RecurrenceLast {
         let weight = contiguous_f32(s2, l2, "the recurrent weight")?;
         let input_weight = contiguous_f32(s3, l3, "the input weight")?;
         let plan = Plan {
+            embed,
             input_weight: Some(input_weight),
             last_only: true,
             ..Plan::default()
@@ -761,6 +844,7 @@ mod tests {
         let raw = wave(rows * steps * width, 1.0);
         let weight = wave(hidden * 4 * hidden, 0.3);
         let input_weight = wave((width + 1) * 4 * hidden, 0.4);
+        let embed_weight = wave(4 * width, 0.6);
         let output = wave((hidden + 1) * 7, 0.5);
         let plans = [
             Plan::default(),
@@ -773,12 +857,22 @@ mod tests {
                 last_only: true,
                 ..Plan::default()
             },
+            Plan {
+                embed: Some(Embed {
+                    weight: &embed_weight,
+                    width,
+                    slope: 0.1,
+                }),
+                input_weight: Some(&input_weight),
+                last_only: true,
+                ..Plan::default()
+            },
         ];
         for plan in plans {
-            let x = if plan.input_weight.is_some() {
-                &raw
-            } else {
-                &input
+            let x = match (plan.embed, plan.input_weight) {
+                (Some(_), _) => &raw[..rows * steps * 3],
+                (None, Some(_)) => &raw,
+                (None, None) => &input,
             };
             let mut here = vec![0.0; rows * d.out_row(plan)];
             let mut baseline = vec![0.0; rows * d.out_row(plan)];

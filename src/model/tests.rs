@@ -287,3 +287,20 @@ fn the_fused_projection_recurrence_and_last_state_match_the_steps_apart() {
         assert!(max_diff < 1e-5, "fused last state differs by {max_diff}");
     }
 }
+
+#[test]
+fn the_fused_embedding_projection_and_recurrence_match_the_layers_apart() {
+    let device = candle_core::Device::Cpu;
+    for (rows, steps, raw, width, hidden) in [(200, 13, 3, 16, 32), (3, 1, 2, 16, 8)] {
+        let vars = candle_nn::VarMap::new();
+        let vb = candle_nn::VarBuilder::from_varmap(&vars, candle_core::DType::F32, &device);
+        let embed = candle_nn::linear(raw, width, vb.pp("embed")).unwrap();
+        let layer = lstm::Lstm::new(width, hidden, vb.pp("lstm")).unwrap();
+        let x = candle_core::Tensor::randn(0f32, 1.5, (rows, steps, raw), &device).unwrap();
+        let apart = layer.last_hidden_embedded(&x, &embed, 0.1, true).unwrap();
+        let fused = layer.last_hidden_embedded(&x, &embed, 0.1, false).unwrap();
+        assert_eq!(fused.dims(), &[rows, hidden]);
+        let max_diff = max_abs_diff(&fused, &apart);
+        assert!(max_diff < 1e-5, "fused embedding differs by {max_diff}");
+    }
+}
