@@ -20,6 +20,9 @@ pub struct Batch {
     pub pool_index: Tensor,
     /// K.
     pub max_neighbours: usize,
+    /// (B) each ego's neighbour count: ego b's neighbours are the next `neighbour_counts[b]`
+    /// rows of `neighbour_history` after those of egos 0..b.
+    pub neighbour_counts: Vec<usize>,
     /// (B, F, 3) futures.
     pub future: Tensor,
     /// (B, F) future masks.
@@ -79,6 +82,7 @@ pub fn make_batch(set: &SampleSet, indices: &[usize], device: &Device) -> Result
         neighbour_pose: Tensor::from_vec(pose, (n, 3), device)?,
         pool_index: Tensor::from_vec(pool_index, b * k, device)?,
         max_neighbours: k,
+        neighbour_counts: counts,
         future: Tensor::from_vec(future, (b, f, 3), device)?,
         future_mask: Tensor::from_vec(mask, (b, f), device)?,
         location: Tensor::from_vec(location, b, device)?,

@@ -49,6 +49,37 @@ impl BatchNorm1d {
         })
     }
 
+    /// For inference: the normalisation with the running statistics, ReLU and the max over
+    /// each ego's neighbours in one pass over the features (N, C) of the packed neighbours,
+    /// ego b's being the next `counts[b]` rows; zeros for an ego without neighbours. The
+    /// same f32 arithmetic as [`BatchNorm1d::forward_t`], `relu` and `max`.
+    fn relu_segment_max(&self, x: &Tensor, counts: &[usize]) -> Result<Tensor> {
+        let (n, c) = x.dims2()?;
+        if counts.iter().sum::<usize>() != n {
+            candle_core::bail!(
+                "pooling: {} neighbour features for counts summing to {}",
+                n,
+                counts.iter().sum::<usize>()
+            );
+        }
+        let values = |t: &Tensor| t.flatten_all()?.to_vec1::<f32>();
+        let features = values(x)?;
+        let mean = values(self.running_mean.as_tensor())?;
+        let scale = values(&(self.running_var.as_tensor() + self.eps)?.sqrt()?)?;
+        let (weight, bias) = (values(&self.weight)?, values(&self.bias)?);
+        let mut pooled = vec![0.0f32; counts.len() * c];
+        let mut rows = features.chunks_exact(c.max(1));
+        for (count, out) in counts.iter().zip(pooled.chunks_exact_mut(c.max(1))) {
+            for row in rows.by_ref().take(*count) {
+                for j in 0..c {
+                    let y = (row[j] - mean[j]) / scale[j] * weight[j] + bias[j];
+                    out[j] = out[j].max(y);
+                }
+            }
+        }
+        Tensor::from_vec(pooled, (counts.len(), c), x.device())
+    }
+
     fn forward_t(&self, x: &Tensor, train: bool) -> Result<Tensor> {
         let n = x.dim(0)?;
         let (mean, var) = if train && n > 1 {
@@ -187,6 +218,14 @@ impl Net {
                 &Tensor::cat(&[&neighbours, &poses], 1)?,
                 train,
             )?;
+            if !train {
+                return self.finish_encoding(
+                    self.pool_bn
+                        .relu_segment_max(&features, &batch.neighbour_counts)?,
+                    ego,
+                    train,
+                );
+            }
             let features = self.pool_bn.forward_t(&features, train)?.relu()?;
             // Features are >= 0 after the ReLU, so the zero row used for missing neighbours
             // never wins a max that has a real neighbour, and an ego with none gets zeros.
@@ -198,6 +237,11 @@ impl Net {
         } else {
             Tensor::zeros((b, pooling), ego.dtype(), ego.device())?
         };
+        self.finish_encoding(pooled, ego, train)
+    }
+
+    /// The context [pooled (B, pooling), ego (B, ego embedding)] and the maneuver heads.
+    fn finish_encoding(&self, pooled: Tensor, ego: Tensor, train: bool) -> Result<Encoded> {
         let context = Tensor::cat(&[&pooled, &ego], 1)?;
         let location_logits = self
             .location_head
@@ -314,5 +358,46 @@ impl Net {
     /// The variant.
     pub fn variant(&self) -> Variant {
         self.config.variant
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_fused_pooling_equals_normalisation_relu_and_max_apart() {
+        let device = Device::Cpu;
+        let varmap = VarMap::new();
+        let vb = VarBuilder::from_varmap(&varmap, DType::F32, &device);
+        let bn = BatchNorm1d::new(8, vb.pp("bn"), &varmap).unwrap();
+        // Running statistics and an affine part away from the identity.
+        let x = Tensor::randn(0.5f32, 2.0, (40, 8), &device).unwrap();
+        bn.forward_t(&x, true).unwrap();
+        let counts = [3usize, 0, 7, 1, 4];
+        let n: usize = counts.iter().sum();
+        let features = Tensor::randn(0f32, 1.0, (n, 8), &device).unwrap();
+        let fused = bn.relu_segment_max(&features, &counts).unwrap();
+        let apart = bn.forward_t(&features, false).unwrap().relu().unwrap();
+        let mut start = 0;
+        for (b, &count) in counts.iter().enumerate() {
+            let expected = if count == 0 {
+                Tensor::zeros(8, DType::F32, &device).unwrap()
+            } else {
+                apart.narrow(0, start, count).unwrap().max(0).unwrap()
+            };
+            let got = fused.get(b).unwrap();
+            let diff = (got - expected)
+                .unwrap()
+                .abs()
+                .unwrap()
+                .max_all()
+                .unwrap()
+                .to_scalar::<f32>()
+                .unwrap();
+            assert_eq!(diff, 0.0, "ego {b}");
+            start += count;
+        }
+        assert!(bn.relu_segment_max(&features, &[1, 2]).is_err());
     }
 }

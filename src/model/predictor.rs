@@ -434,6 +434,7 @@ impl Predictor {
 /// pass: mode means with their anchor added (K, steps, 3; heading 0 for 2-D), standard
 /// deviations exp(log sigma), correlations `rho_bound` tanh(.) -- the same arithmetic as
 /// [`Decoded`] in f32, so the same numbers.
+/// Samples run in parallel, each sample's K modes in one task.
 fn mixture_from_raw(
     raw: &[f32],
     modes: usize,
@@ -442,22 +443,33 @@ fn mixture_from_raw(
     anchors: Option<&[f32]>,
     rho_bound: f32,
 ) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
+    use rayon::prelude::*;
     let width = 2 * d + 1;
     let points = raw.len() / width;
     let (mut mean, mut sigma, mut rho) = (
-        Vec::with_capacity(points * 3),
-        Vec::with_capacity(points * d),
-        Vec::with_capacity(points),
+        vec![0.0f32; points * 3],
+        vec![0.0f32; points * d],
+        vec![0.0f32; points],
     );
-    for (i, o) in raw.chunks_exact(width).enumerate() {
-        let (k, s) = ((i / steps) % modes, i % steps);
-        let anchor = anchors.map(|a| &a[(k * steps + s) * 3..][..3]);
-        for j in 0..3 {
-            let v = if j < d { o[j] } else { 0.0 };
-            mean.push(anchor.map_or(v, |a| v + a[j]));
-        }
-        sigma.extend(o[d..2 * d].iter().map(|v| v.exp()));
-        rho.push(o[2 * d].tanh() * rho_bound);
-    }
+    // One sample's points: every mode's every step.
+    let per_sample = (modes * steps).max(1);
+    raw.par_chunks(per_sample * width)
+        .zip(mean.par_chunks_mut(per_sample * 3))
+        .zip(sigma.par_chunks_mut(per_sample * d))
+        .zip(rho.par_chunks_mut(per_sample))
+        .for_each(|(((raw, mean), sigma), rho)| {
+            for (i, o) in raw.chunks_exact(width).enumerate() {
+                let (k, s) = (i / steps, i % steps);
+                let anchor = anchors.map(|a| &a[(k * steps + s) * 3..][..3]);
+                for j in 0..3 {
+                    let v = if j < d { o[j] } else { 0.0 };
+                    mean[i * 3 + j] = anchor.map_or(v, |a| v + a[j]);
+                }
+                for (dst, v) in sigma[i * d..(i + 1) * d].iter_mut().zip(&o[d..2 * d]) {
+                    *dst = v.exp();
+                }
+                rho[i] = o[2 * d].tanh() * rho_bound;
+            }
+        });
     (mean, sigma, rho)
 }
