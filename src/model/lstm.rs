@@ -80,16 +80,23 @@ impl Lstm {
     /// Runs a sequence (B, T, input) from a zero state and returns the final hidden state
     /// (B, hidden).
     pub fn last_hidden(&self, x: &Tensor, train: bool) -> Result<Tensor> {
-        let (b, t, input) = x.dims3()?;
+        let (b, t, _) = x.dims3()?;
         if t == 0 {
             return Tensor::zeros((b, self.hidden), x.dtype(), x.device());
         }
-        if !train {
-            // Inference: projection, recurrence and the last state in one operation.
-            return self.last_hidden_fused(x, RecurrenceLast::default());
-        }
+        // Projection, recurrence and the last state in one operation, with its own backward
+        // pass for training.
+        self.last_hidden_fused(x, RecurrenceLast::default(), train)
+    }
+
+    /// [`Lstm::last_hidden`] through the projection and recurrence apart (the projected
+    /// sequences and every hidden state written out): the reference the fused operation is
+    /// tested against.
+    #[cfg(test)]
+    pub(crate) fn last_hidden_apart(&self, x: &Tensor) -> Result<Tensor> {
+        let (b, t, input) = x.dims3()?;
         let projected =
-            self.project(&x.reshape((b * t, input))?, train)?
+            self.project(&x.reshape((b * t, input))?, true)?
                 .reshape((b, t, 4 * self.hidden))?;
         let hidden = projected.apply_op2(&self.recurrent_weight()?, Recurrence { steps: t })?;
         hidden.narrow(1, t - 1, 1)?.squeeze(1)
@@ -124,16 +131,21 @@ impl Lstm {
                 slope: slope as f32,
             }),
         };
-        self.last_hidden_fused(x, op)
+        self.last_hidden_fused(x, op, false)
     }
 
-    /// The fused inference path of [`Lstm::last_hidden`] with `op`'s embedding, if any.
-    fn last_hidden_fused(&self, x: &Tensor, op: RecurrenceLast) -> Result<Tensor> {
-        let bias = (&self.bias_ih + &self.bias_hh)?.detach().unsqueeze(0)?;
-        let input_weight = Tensor::cat(&[&self.weight_ih_t.detach(), &bias], 0)?.contiguous()?;
+    /// [`Lstm::last_hidden`] as one [`RecurrenceLast`] operation `op`; with `train` false
+    /// nothing tracks gradients.
+    fn last_hidden_fused(&self, x: &Tensor, op: RecurrenceLast, train: bool) -> Result<Tensor> {
+        let bias = (&self.bias_ih + &self.bias_hh)?.unsqueeze(0)?;
+        let input_weight = Tensor::cat(&[&self.weight_ih_t, &bias], 0)?.contiguous()?;
+        let weight = self.recurrent_weight()?;
+        if train {
+            return x.contiguous()?.apply_op3(&weight, &input_weight, op);
+        }
         x.detach()
             .contiguous()?
-            .apply_op3(&self.recurrent_weight()?.detach(), &input_weight, op)
+            .apply_op3(&weight.detach(), &input_weight.detach(), op)
     }
 
     /// Runs `steps` steps whose input projection is the same at every step (M, 4 hidden) and

@@ -405,6 +405,43 @@ fn forward_block_generic(d: Dims, input: &[f32], weight_t: &[f32], plan: Plan, o
     }
 }
 
+/// The gradients of row `r`'s pre-activation gates at step `t` (into its row of `dgates`)
+/// from the gradient of its hidden state `grad_h` (besides the one from step t + 1,
+/// `dh_next`), and of its cell state into `dc` for step t - 1; `(m, h)` = (rows, hidden).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn gate_gradients(
+    trace: &Trace,
+    (m, h): (usize, usize),
+    t: usize,
+    r: usize,
+    grad_h: &[f32],
+    dh_next: &[f32],
+    dc: &mut [f32],
+    dgates: &mut [f32],
+) {
+    let g4 = 4 * h;
+    let g = &trace.gates[t * m * g4 + r * g4..][..g4];
+    let (i, f, gg, o) = (&g[..h], &g[h..2 * h], &g[2 * h..3 * h], &g[3 * h..]);
+    let cells = &trace.cells[t * m * h + r * h..][..h];
+    let dg = &mut dgates[r * g4..(r + 1) * g4];
+    for k in 0..h {
+        let dh = grad_h[k] + dh_next[r * h + k];
+        let c_prev = if t > 0 {
+            trace.cells[(t - 1) * m * h + r * h + k]
+        } else {
+            0.0
+        };
+        let tc = tanh(cells[k]);
+        let dcell = dh * o[k] * (1.0 - tc * tc) + dc[r * h + k];
+        dg[k] = dcell * gg[k] * i[k] * (1.0 - i[k]);
+        dg[h + k] = dcell * c_prev * f[k] * (1.0 - f[k]);
+        dg[2 * h + k] = dcell * i[k] * (1.0 - gg[k] * gg[k]);
+        dg[3 * h + k] = dh * tc * o[k] * (1.0 - o[k]);
+        dc[r * h + k] = dcell * f[k];
+    }
+}
+
 /// Backward pass of one chunk of rows: from the gradient of every hidden state, the
 /// gradients of the projected input (same layout as the input) and, added into
 /// `grad_weight`, of the recurrent weight (hidden, 4 hidden). The forward pass is run again
@@ -438,28 +475,10 @@ fn backward_chunk(
     let mut dgates = vec![0.0f32; m * g4];
     let mut h_prev = vec![0.0f32; m * h];
     for t in (0..d.steps).rev() {
-        let gates = &trace.gates[t * m * g4..(t + 1) * m * g4];
-        let cells = &trace.cells[t * m * h..(t + 1) * m * h];
         for r in 0..m {
-            let g = &gates[r * g4..(r + 1) * g4];
-            let (i, f, gg, o) = (&g[..h], &g[h..2 * h], &g[2 * h..3 * h], &g[3 * h..]);
-            let dg = &mut dgates[r * g4..(r + 1) * g4];
-            for k in 0..h {
-                let dh = grad_out[(r * d.steps + t) * h + k] + dh_next[r * h + k];
-                let c = cells[r * h + k];
-                let c_prev = if t > 0 {
-                    trace.cells[(t - 1) * m * h + r * h + k]
-                } else {
-                    0.0
-                };
-                let tc = tanh(c);
-                let dcell = dh * o[k] * (1.0 - tc * tc) + dc[r * h + k];
-                dg[k] = dcell * gg[k] * i[k] * (1.0 - i[k]);
-                dg[h + k] = dcell * c_prev * f[k] * (1.0 - f[k]);
-                dg[2 * h + k] = dcell * i[k] * (1.0 - gg[k] * gg[k]);
-                dg[3 * h + k] = dh * tc * o[k] * (1.0 - o[k]);
-                dc[r * h + k] = dcell * f[k];
-            }
+            let grad_h = &grad_out[(r * d.steps + t) * h..][..h];
+            gate_gradients(&trace, (m, h), t, r, grad_h, &dh_next, &mut dc, &mut dgates);
+            let dg = &dgates[r * g4..(r + 1) * g4];
             let at = d.input_at(t);
             let dst = &mut grad_input[(r * d.input_steps() + at) * g4..][..g4];
             if d.constant {
@@ -492,6 +511,151 @@ fn backward_chunk(
                 false,
             );
         }
+    }
+}
+
+/// Backward pass of one chunk of [`RecurrenceLast`] without an embedding: from the gradient
+/// of the last hidden state `grad_last` (rows, hidden), the gradients of the raw input
+/// (rows, steps, width) and, added into `grad_weight` and `grad_input_weight`, of the
+/// recurrent weight (hidden, 4 hidden) and of the input weight with its bias row (width + 1,
+/// 4 hidden). The forward pass is run again to trace the chunk; the projected input and the
+/// gradients of the earlier hidden states never leave it.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn backward_last_chunk(
+    d: Dims,
+    input: &[f32],
+    weight_t: &[f32],
+    input_weight: &[f32],
+    grad_last: &[f32],
+    grad_input: &mut [f32],
+    grad_weight: &mut [f32],
+    grad_input_weight: &mut [f32],
+) {
+    let (m, h) = (d.rows, d.hidden);
+    let g4 = 4 * h;
+    let width = input_weight.len() / g4 - 1;
+    let mut out = vec![0.0f32; m * d.steps * h];
+    let mut trace = Trace {
+        gates: vec![0.0; d.steps * m * g4],
+        cells: vec![0.0; d.steps * m * h],
+    };
+    let plan = Plan {
+        input_weight: Some(input_weight),
+        ..Plan::default()
+    };
+    forward_chunk(d, input, weight_t, plan, &mut out, Some(&mut trace));
+    let zero = vec![0.0f32; h];
+    let mut dh_next = vec![0.0f32; m * h];
+    let mut dc = vec![0.0f32; m * h];
+    let mut dgates = vec![0.0f32; m * g4];
+    let mut h_prev = vec![0.0f32; m * h];
+    let mut step_input = vec![0.0f32; m * width];
+    let mut grad_step = vec![0.0f32; m * width];
+    let (grad_iw, grad_bias) = grad_input_weight.split_at_mut(width * g4);
+    for t in (0..d.steps).rev() {
+        for r in 0..m {
+            let grad_h = if t + 1 == d.steps {
+                &grad_last[r * h..(r + 1) * h]
+            } else {
+                &zero
+            };
+            gate_gradients(&trace, (m, h), t, r, grad_h, &dh_next, &mut dc, &mut dgates);
+            let dg = &dgates[r * g4..(r + 1) * g4];
+            grad_bias.iter_mut().zip(dg).for_each(|(a, b)| *a += b);
+            step_input[r * width..(r + 1) * width]
+                .copy_from_slice(&input[(r * d.steps + t) * width..][..width]);
+        }
+        // dW_ih += x_t^T dgates; dx_t = dgates W_ih^T.
+        gemm(
+            (width, g4, m),
+            &step_input,
+            Read::Transposed,
+            &dgates,
+            Read::Plain,
+            grad_iw,
+            true,
+        );
+        gemm(
+            (m, width, g4),
+            &dgates,
+            Read::Plain,
+            &input_weight[..width * g4],
+            Read::Transposed,
+            &mut grad_step,
+            false,
+        );
+        for r in 0..m {
+            grad_input[(r * d.steps + t) * width..][..width]
+                .copy_from_slice(&grad_step[r * width..(r + 1) * width]);
+        }
+        if t > 0 {
+            for r in 0..m {
+                h_prev[r * h..(r + 1) * h].copy_from_slice(&out[(r * d.steps + t - 1) * h..][..h]);
+            }
+            gemm(
+                (h, g4, m),
+                &h_prev,
+                Read::Transposed,
+                &dgates,
+                Read::Plain,
+                grad_weight,
+                true,
+            );
+            gemm(
+                (m, h, g4),
+                &dgates,
+                Read::Plain,
+                weight_t,
+                Read::Transposed,
+                &mut dh_next,
+                false,
+            );
+        }
+    }
+}
+
+by_processor! {
+    /// [`backward_last_chunk`] over a block of rows, chunk by chunk, compiled like
+    /// [`forward_block`].
+    fn backward_last_block(
+        d: Dims,
+        input: &[f32],
+        weight_t: &[f32],
+        input_weight: &[f32],
+        grad_last: &[f32],
+        grad_input: &mut [f32],
+        grad_weight: &mut [f32],
+        grad_input_weight: &mut [f32],
+    ) => backward_last_block_generic
+}
+
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn backward_last_block_generic(
+    d: Dims,
+    input: &[f32],
+    weight_t: &[f32],
+    input_weight: &[f32],
+    grad_last: &[f32],
+    grad_input: &mut [f32],
+    grad_weight: &mut [f32],
+    grad_input_weight: &mut [f32],
+) {
+    let (h, width) = (d.hidden, input_weight.len() / (4 * d.hidden) - 1);
+    let row = d.steps * width;
+    for c in chunks(d.rows) {
+        let chunk = Dims { rows: c.len(), ..d };
+        backward_last_chunk(
+            chunk,
+            &input[c.start * row..c.end * row],
+            weight_t,
+            input_weight,
+            &grad_last[c.start * h..c.end * h],
+            &mut grad_input[c.start * row..c.end * row],
+            grad_weight,
+            grad_input_weight,
+        );
     }
 }
 
@@ -698,6 +862,70 @@ impl CustomOp3 for RecurrenceLast {
             run_forward(d, input, weight, plan)
         };
         Ok((CpuStorage::F32(out), Shape::from((rows, hidden))))
+    }
+
+    /// Gradients of the raw input, the recurrent weight and the input weight (its bias row
+    /// included) from the last hidden state's; blocks of rows on the thread pool. Without an
+    /// embedding only (the embedding is fused for inference).
+    fn bwd(
+        &self,
+        input: &Tensor,
+        weight: &Tensor,
+        input_weight: &Tensor,
+        _res: &Tensor,
+        grad_res: &Tensor,
+    ) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
+        if self.embed.is_some() {
+            candle_core::bail!("lstm recurrence last: no backward pass with a fused embedding");
+        }
+        let (rows, steps, width) = input.dims3()?;
+        let (hidden, g4) = weight.dims2()?;
+        let d = Dims {
+            rows,
+            steps,
+            hidden,
+            constant: false,
+        };
+        let x = input.contiguous()?.flatten_all()?.to_vec1::<f32>()?;
+        let w = weight.contiguous()?.flatten_all()?.to_vec1::<f32>()?;
+        let iw = input_weight.contiguous()?.flatten_all()?.to_vec1::<f32>()?;
+        let dy = grad_res.contiguous()?.flatten_all()?.to_vec1::<f32>()?;
+        let mut dx = vec![0.0f32; x.len()];
+        let parts = blocks(rows);
+        let mut dws: Vec<(Vec<f32>, Vec<f32>)> =
+            vec![(vec![0.0f32; hidden * g4], vec![0.0f32; iw.len()]); parts.len()];
+        if steps > 0 {
+            let row = steps * width;
+            rayon::scope(|scope| {
+                let mut rest = dx.as_mut_slice();
+                for (part, (dw, diw)) in parts.iter().zip(dws.iter_mut()) {
+                    let (mine, tail) = rest.split_at_mut(part.len() * row);
+                    rest = tail;
+                    let block = Dims {
+                        rows: part.len(),
+                        ..d
+                    };
+                    let x = &x[part.start * row..part.end * row];
+                    let dy = &dy[part.start * hidden..part.end * hidden];
+                    let (w, iw) = (&w, &iw);
+                    scope.spawn(move |_| backward_last_block(block, x, w, iw, dy, mine, dw, diw));
+                }
+            });
+        }
+        let (mut dw, mut diw) = (vec![0.0f32; hidden * g4], vec![0.0f32; iw.len()]);
+        for (a, b) in &dws {
+            dw.iter_mut().zip(a).for_each(|(s, v)| *s += v);
+            diw.iter_mut().zip(b).for_each(|(s, v)| *s += v);
+        }
+        Ok((
+            Some(Tensor::from_vec(dx, input.shape(), input.device())?),
+            Some(Tensor::from_vec(dw, weight.shape(), weight.device())?),
+            Some(Tensor::from_vec(
+                diw,
+                input_weight.shape(),
+                input_weight.device(),
+            )?),
+        ))
     }
 }
 
