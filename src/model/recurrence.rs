@@ -520,7 +520,6 @@ fn backward_chunk(
 /// recurrent weight (hidden, 4 hidden) and of the input weight with its bias row (width + 1,
 /// 4 hidden). The forward pass is run again to trace the chunk; the projected input and the
 /// gradients of the earlier hidden states never leave it.
-#[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn backward_last_chunk(
     d: Dims,
@@ -528,10 +527,13 @@ fn backward_last_chunk(
     weight_t: &[f32],
     input_weight: &[f32],
     grad_last: &[f32],
-    grad_input: &mut [f32],
-    grad_weight: &mut [f32],
-    grad_input_weight: &mut [f32],
+    grads: LastGrads,
 ) {
+    let LastGrads {
+        input: grad_input,
+        weight: grad_weight,
+        input_weight: grad_input_weight,
+    } = grads;
     let (m, h) = (d.rows, d.hidden);
     let g4 = 4 * h;
     let width = input_weight.len() / g4 - 1;
@@ -615,6 +617,14 @@ fn backward_last_chunk(
     }
 }
 
+/// Where the backward pass of [`RecurrenceLast`] writes the gradients of a block: the raw
+/// input's (written), the recurrent weight's and the input weight's (added to).
+struct LastGrads<'a> {
+    input: &'a mut [f32],
+    weight: &'a mut [f32],
+    input_weight: &'a mut [f32],
+}
+
 by_processor! {
     /// [`backward_last_chunk`] over a block of rows, chunk by chunk, compiled like
     /// [`forward_block`].
@@ -624,13 +634,10 @@ by_processor! {
         weight_t: &[f32],
         input_weight: &[f32],
         grad_last: &[f32],
-        grad_input: &mut [f32],
-        grad_weight: &mut [f32],
-        grad_input_weight: &mut [f32],
+        grads: LastGrads<'_>,
     ) => backward_last_block_generic
 }
 
-#[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn backward_last_block_generic(
     d: Dims,
@@ -638,10 +645,13 @@ fn backward_last_block_generic(
     weight_t: &[f32],
     input_weight: &[f32],
     grad_last: &[f32],
-    grad_input: &mut [f32],
-    grad_weight: &mut [f32],
-    grad_input_weight: &mut [f32],
+    grads: LastGrads,
 ) {
+    let LastGrads {
+        input: grad_input,
+        weight: grad_weight,
+        input_weight: grad_input_weight,
+    } = grads;
     let (h, width) = (d.hidden, input_weight.len() / (4 * d.hidden) - 1);
     let row = d.steps * width;
     for c in chunks(d.rows) {
@@ -652,9 +662,11 @@ fn backward_last_block_generic(
             weight_t,
             input_weight,
             &grad_last[c.start * h..c.end * h],
-            &mut grad_input[c.start * row..c.end * row],
-            grad_weight,
-            grad_input_weight,
+            LastGrads {
+                input: &mut grad_input[c.start * row..c.end * row],
+                weight: grad_weight,
+                input_weight: grad_input_weight,
+            },
         );
     }
 }
@@ -908,7 +920,12 @@ impl CustomOp3 for RecurrenceLast {
                     let x = &x[part.start * row..part.end * row];
                     let dy = &dy[part.start * hidden..part.end * hidden];
                     let (w, iw) = (&w, &iw);
-                    scope.spawn(move |_| backward_last_block(block, x, w, iw, dy, mine, dw, diw));
+                    let grads = LastGrads {
+                        input: mine,
+                        weight: dw,
+                        input_weight: diw,
+                    };
+                    scope.spawn(move |_| backward_last_block(block, x, w, iw, dy, grads));
                 }
             });
         }
