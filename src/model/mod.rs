@@ -7,6 +7,7 @@ mod loss;
 mod lstm;
 mod net;
 mod physics;
+mod pooling;
 mod predictor;
 mod recurrence;
 mod train;

@@ -9,6 +9,7 @@ use candle_nn::{Linear, VarBuilder, VarMap, linear};
 
 use super::config::{PredictorConfig, Variant};
 use super::lstm::{Lstm, dense, linear_leaky};
+use super::pooling::NormReluMax;
 use crate::dataset::Batch;
 
 /// BatchNorm over features (N, C): batch statistics while training (and updating the running
@@ -80,20 +81,44 @@ impl BatchNorm1d {
         Tensor::from_vec(pooled, (counts.len(), c), x.device())
     }
 
+    /// Moves the running statistics towards the batch's mean and (unbiased) variance.
+    fn update_running(&self, mean: &Tensor, var: &Tensor, n: usize) -> Result<()> {
+        let unbiased = (var.detach() * (n as f64 / (n as f64 - 1.0)))?;
+        let m = self.momentum;
+        self.running_mean.set(
+            &((self.running_mean.as_tensor() * (1.0 - m))? + (mean.detach().squeeze(0)? * m)?)?,
+        )?;
+        self.running_var
+            .set(&((self.running_var.as_tensor() * (1.0 - m))? + (unbiased.squeeze(0)? * m)?)?)
+    }
+
+    /// For training with a batch of at least two rows: normalisation with the batch's
+    /// statistics, ReLU and the max over each ego's `counts` neighbours in one operation
+    /// with its own backward pass ([`NormReluMax`]); the running statistics are updated as
+    /// by [`BatchNorm1d::forward_t`].
+    fn train_relu_segment_max(&self, x: &Tensor, counts: &[usize]) -> Result<Tensor> {
+        let n = x.dim(0)?;
+        let detached = x.detach();
+        let mean = detached.mean_keepdim(0)?;
+        let var = detached.broadcast_sub(&mean)?.sqr()?.mean_keepdim(0)?;
+        self.update_running(&mean, &var, n)?;
+        x.contiguous()?.apply_op3(
+            &self.weight,
+            &self.bias,
+            NormReluMax {
+                counts: counts.to_vec(),
+                eps: self.eps as f32,
+            },
+        )
+    }
+
     fn forward_t(&self, x: &Tensor, train: bool) -> Result<Tensor> {
         let n = x.dim(0)?;
         let (mean, var) = if train && n > 1 {
             let mean = x.mean_keepdim(0)?;
             let centred = x.broadcast_sub(&mean)?;
             let var = centred.sqr()?.mean_keepdim(0)?;
-            let unbiased = (var.detach() * (n as f64 / (n as f64 - 1.0)))?;
-            let m = self.momentum;
-            self.running_mean.set(
-                &((self.running_mean.as_tensor() * (1.0 - m))? + (mean.detach().squeeze(0)? * m)?)?,
-            )?;
-            self.running_var.set(
-                &((self.running_var.as_tensor() * (1.0 - m))? + (unbiased.squeeze(0)? * m)?)?,
-            )?;
+            self.update_running(&mean, &var, n)?;
             (mean, var)
         } else {
             (
@@ -222,6 +247,14 @@ impl Net {
                 return self.finish_encoding(
                     self.pool_bn
                         .relu_segment_max(&features, &batch.neighbour_counts)?,
+                    ego,
+                    train,
+                );
+            }
+            if n > 1 {
+                return self.finish_encoding(
+                    self.pool_bn
+                        .train_relu_segment_max(&features, &batch.neighbour_counts)?,
                     ego,
                     train,
                 );
@@ -399,5 +432,79 @@ mod tests {
             start += count;
         }
         assert!(bn.relu_segment_max(&features, &[1, 2]).is_err());
+    }
+
+    #[test]
+    fn the_fused_training_pooling_equals_the_operations_apart_with_gradients() {
+        let device = Device::Cpu;
+        let varmap = VarMap::new();
+        let vb = VarBuilder::from_varmap(&varmap, DType::F32, &device);
+        let bn = BatchNorm1d::new(6, vb.pp("bn"), &varmap).unwrap();
+        // A weight and bias away from the identity.
+        for name in ["bn.weight", "bn.bias"] {
+            let data = varmap.data().lock().unwrap();
+            data[name]
+                .set(&Tensor::randn(0.5f32, 1.0, 6, &device).unwrap())
+                .unwrap();
+        }
+        let counts = [3usize, 0, 7, 1, 4, 2];
+        let n: usize = counts.iter().sum();
+        let k = *counts.iter().max().unwrap();
+        let x = Var::from_tensor(&Tensor::randn(0.3f32, 1.7, (n, 6), &device).unwrap()).unwrap();
+        // Apart: the normalisation, ReLU, a zero row, the gather and the max, as before.
+        let mut index = Vec::new();
+        let mut start = 0u32;
+        for &count in &counts {
+            for slot in 0..k as u32 {
+                index.push(if (slot as usize) < count {
+                    start + slot
+                } else {
+                    n as u32
+                });
+            }
+            start += count as u32;
+        }
+        let index = Tensor::from_vec(index, counts.len() * k, &device).unwrap();
+        let features = bn.forward_t(&x, true).unwrap().relu().unwrap();
+        let zero = Tensor::zeros((1, 6), DType::F32, &device).unwrap();
+        let apart = Tensor::cat(&[&features, &zero], 0)
+            .unwrap()
+            .index_select(&index, 0)
+            .unwrap()
+            .reshape((counts.len(), k, 6))
+            .unwrap()
+            .max(1)
+            .unwrap();
+        let fused = bn.train_relu_segment_max(&x, &counts).unwrap();
+        let diff = |a: &Tensor, b: &Tensor| {
+            (a - b)
+                .unwrap()
+                .abs()
+                .unwrap()
+                .max_all()
+                .unwrap()
+                .to_scalar::<f32>()
+                .unwrap()
+        };
+        assert!(diff(&fused, &apart) < 1e-5, "{}", diff(&fused, &apart));
+        let probe = Tensor::randn(0f32, 1.0, (counts.len(), 6), &device).unwrap();
+        let loss = |t: &Tensor| (t * &probe).unwrap().sum_all().unwrap();
+        let (ga, gf) = (
+            loss(&apart).backward().unwrap(),
+            loss(&fused).backward().unwrap(),
+        );
+        for (name, t) in [
+            ("x", x.as_tensor()),
+            ("weight", &bn.weight),
+            ("bias", &bn.bias),
+        ] {
+            let (a, f) = (ga.get(t).unwrap(), gf.get(t).unwrap());
+            assert!(
+                diff(a, f) < 1e-4,
+                "gradient of {name} differs by {}",
+                diff(a, f)
+            );
+        }
+        assert!(bn.train_relu_segment_max(&x, &[1, 2]).is_err());
     }
 }
