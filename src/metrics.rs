@@ -333,8 +333,10 @@ pub fn truth_of(set: &crate::dataset::SampleSet, i: usize) -> (Vec<[f32; 3]>, Ve
     (points, set.future_mask[i * f..(i + 1) * f].to_vec())
 }
 
-/// Figures of a trained model on the samples `indices` (two rows for 3D-A: the most probable
-/// mode, -P, and the mixture mean, -W).
+/// Figures of a trained model on the samples `indices`: its mean's (for 3D-A two rows: the
+/// most probable mode, -P, and the mixture mean, -W), and for the variants with maneuvers
+/// one more, -T: the mode of the true maneuver, what the mixture would give with perfect
+/// maneuver heads (a diagnostic that separates classification from regression error).
 pub fn evaluate_model(
     predictor: &crate::model::Predictor,
     set: &crate::dataset::SampleSet,
@@ -357,6 +359,12 @@ pub fn evaluate_model(
             None,
         )
     };
+    let true_mode_name = match variant {
+        v if v.uses_anchors() => "3D-A-T".to_string(),
+        v => format!("{}-T", v.name()),
+    };
+    let mut true_mode =
+        multimodal.then(|| Accumulator::new(&true_mode_name, steps, step_s, heading));
     for chunk in indices.chunks(256) {
         let batch = crate::dataset::make_batch(set, chunk, predictor.device())?;
         let prediction = predictor.predict(&batch)?;
@@ -390,6 +398,11 @@ pub fn evaluate_model(
                     a == usize::from(set.acceleration[i]),
                 );
                 main.add_maneuver(right.0, right.1);
+                if let Some(true_mode) = &mut true_mode {
+                    let k =
+                        usize::from(set.acceleration[i]) * locations + usize::from(set.location[i]);
+                    true_mode.add(&modes[k], &modes, &truth, &mask);
+                }
                 if let Some(map) = &mut map {
                     map.add(
                         &modes[prediction.map_mode(b, locations)],
@@ -403,10 +416,12 @@ pub fn evaluate_model(
             }
         }
     }
-    Ok(match map {
+    let mut rows = match map {
         Some(map) => vec![map.figures(), main.figures()],
         None => vec![main.figures()],
-    })
+    };
+    rows.extend(true_mode.map(|t| t.figures()));
+    Ok(rows)
 }
 
 /// Figures of a physics baseline on the samples `indices`.

@@ -78,7 +78,9 @@ fn anchors_train_and_eval_run_end_to_end() {
     }
     let rows: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&figures).unwrap()).unwrap();
-    assert_eq!(rows.as_array().unwrap().len(), 4);
+    // 3D-A-P, 3D-A-W, 3D-A-T (the true maneuver's mode), CV, CTRV.
+    assert_eq!(rows.as_array().unwrap().len(), 5);
+    assert_eq!(rows[2]["name"], "3D-A-T");
     assert!(rows[1]["rmse_m"][3].as_f64().unwrap() > 0.0);
 }
 
