@@ -9,7 +9,7 @@
 use candle_core::{CpuStorage, CustomOp2, CustomOp3, Layout, Result, Shape, Tensor};
 
 /// Rows below which one thread runs the whole recurrence.
-const ROWS_PER_THREAD: usize = 96;
+const ROWS_PER_THREAD: usize = 64;
 
 /// How a matrix operand of [`gemm`] is read from its row-major storage.
 #[derive(Debug, Clone, Copy, PartialEq)]
