@@ -8,7 +8,7 @@
 use candle_core::{Module, Result, Tensor};
 use candle_nn::{Init, VarBuilder};
 
-use super::recurrence::{EmbedWeights, Recurrence, RecurrenceLast, RecurrenceOutput};
+use super::recurrence::{EmbedShape, Recurrence, RecurrenceLast, RecurrenceOutput};
 
 /// One LSTM layer.
 #[derive(Debug, Clone)]
@@ -86,7 +86,14 @@ impl Lstm {
         }
         // Projection, recurrence and the last state in one operation, with its own backward
         // pass for training.
-        self.last_hidden_fused(x, RecurrenceLast::default(), train)
+        self.last_hidden_fused(x, &self.input_weight()?, RecurrenceLast::default(), train)
+    }
+
+    /// The input weight transposed with the summed biases as a last row (input + 1,
+    /// 4 hidden), as [`RecurrenceLast`] reads it.
+    fn input_weight(&self) -> Result<Tensor> {
+        let bias = (&self.bias_ih + &self.bias_hh)?.unsqueeze(0)?;
+        Tensor::cat(&[&self.weight_ih_t, &bias], 0)
     }
 
     /// [`Lstm::last_hidden`] through the projection and recurrence apart (the projected
@@ -103,9 +110,9 @@ impl Lstm {
     }
 
     /// [`Lstm::last_hidden`] of `embed` (a linear layer followed by leaky ReLU with
-    /// `slope`) applied to every step of raw sequences (B, T, raw). For inference the
-    /// embedding runs inside the fused recurrence, step by step, and the embedded sequences
-    /// are never written out.
+    /// `slope`) applied to every step of raw sequences (B, T, raw). The embedding runs
+    /// inside the fused recurrence, step by step (and its backward pass inside the
+    /// recurrence's): the embedded sequences are never written out.
     pub fn last_hidden_embedded(
         &self,
         x: &Tensor,
@@ -114,38 +121,49 @@ impl Lstm {
         train: bool,
     ) -> Result<Tensor> {
         let (_, t, _) = x.dims3()?;
-        if train || t == 0 {
+        if t == 0 {
             return self.last_hidden(&linear_leaky(embed, x, slope, train)?, train);
         }
-        let weight = embed.weight().detach().t()?;
+        let weight = embed.weight().t()?;
         let width = weight.dim(1)?;
         let bias = match embed.bias() {
-            Some(bias) => bias.detach().unsqueeze(0)?,
+            Some(bias) => bias.unsqueeze(0)?,
             None => Tensor::zeros((1, width), weight.dtype(), weight.device())?,
         };
-        let augmented = Tensor::cat(&[&weight, &bias], 0)?;
+        let packed = Tensor::cat(
+            &[
+                &self.input_weight()?.flatten_all()?,
+                &Tensor::cat(&[&weight, &bias], 0)?.flatten_all()?,
+            ],
+            0,
+        )?;
         let op = RecurrenceLast {
-            embed: Some(EmbedWeights {
-                weight: augmented.flatten_all()?.to_vec1()?,
+            embed: Some(EmbedShape {
                 width,
                 slope: slope as f32,
             }),
         };
-        self.last_hidden_fused(x, op, false)
+        self.last_hidden_fused(x, &packed, op, train)
     }
 
-    /// [`Lstm::last_hidden`] as one [`RecurrenceLast`] operation `op`; with `train` false
-    /// nothing tracks gradients.
-    fn last_hidden_fused(&self, x: &Tensor, op: RecurrenceLast, train: bool) -> Result<Tensor> {
-        let bias = (&self.bias_ih + &self.bias_hh)?.unsqueeze(0)?;
-        let input_weight = Tensor::cat(&[&self.weight_ih_t, &bias], 0)?.contiguous()?;
+    /// [`Lstm::last_hidden`] as one [`RecurrenceLast`] operation `op` with its input-side
+    /// weights `weights`; with `train` false nothing tracks gradients.
+    fn last_hidden_fused(
+        &self,
+        x: &Tensor,
+        weights: &Tensor,
+        op: RecurrenceLast,
+        train: bool,
+    ) -> Result<Tensor> {
         let weight = self.recurrent_weight()?;
         if train {
-            return x.contiguous()?.apply_op3(&weight, &input_weight, op);
+            return x
+                .contiguous()?
+                .apply_op3(&weight, &weights.contiguous()?, op);
         }
         x.detach()
             .contiguous()?
-            .apply_op3(&weight.detach(), &input_weight.detach(), op)
+            .apply_op3(&weight.detach(), &weights.detach().contiguous()?, op)
     }
 
     /// Runs `steps` steps whose input projection is the same at every step (M, 4 hidden) and

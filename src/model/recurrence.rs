@@ -183,16 +183,33 @@ impl Embed<'_> {
     /// `leaky_relu` compute it.
     #[inline(always)]
     fn apply(&self, x: &[f32], out: &mut [f32]) {
+        self.pre_activation(x, out);
+        for o in out.iter_mut() {
+            *o = self.leaky(*o);
+        }
+    }
+
+    /// The linear layer's output of one step, before the leaky ReLU.
+    #[inline(always)]
+    fn pre_activation(&self, x: &[f32], out: &mut [f32]) {
         let (weight, bias) = self.weight.split_at(x.len() * self.width);
         out.fill(0.0);
         for (k, &v) in x.iter().enumerate() {
             let row = &weight[k * self.width..(k + 1) * self.width];
             out.iter_mut().zip(row).for_each(|(o, w)| *o += v * w);
         }
-        for (o, b) in out.iter_mut().zip(bias) {
-            let y = *o + b;
-            *o = if y > 0.0 { y } else { y * self.slope };
-        }
+        out.iter_mut().zip(bias).for_each(|(o, b)| *o += b);
+    }
+
+    #[inline(always)]
+    fn leaky(&self, y: f32) -> f32 {
+        if y > 0.0 { y } else { y * self.slope }
+    }
+
+    /// The leaky ReLU's derivative at pre-activation `y`.
+    #[inline(always)]
+    fn leaky_slope_at(&self, y: f32) -> f32 {
+        if y > 0.0 { 1.0 } else { self.slope }
     }
 }
 
@@ -514,35 +531,51 @@ fn backward_chunk(
     }
 }
 
-/// Backward pass of one chunk of [`RecurrenceLast`] without an embedding: from the gradient
-/// of the last hidden state `grad_last` (rows, hidden), the gradients of the raw input
-/// (rows, steps, width) and, added into `grad_weight` and `grad_input_weight`, of the
-/// recurrent weight (hidden, 4 hidden) and of the input weight with its bias row (width + 1,
-/// 4 hidden). The forward pass is run again to trace the chunk; the projected input and the
-/// gradients of the earlier hidden states never leave it.
+/// The input-side weights of [`RecurrenceLast`]: the input weight with its bias row (width +
+/// 1, 4 hidden) and, if there is one, the embedding before it.
+#[derive(Debug, Clone, Copy)]
+struct LastWeights<'a> {
+    input_weight: &'a [f32],
+    embed: Option<Embed<'a>>,
+}
+
+/// Backward pass of one chunk of [`RecurrenceLast`]: from the gradient of the last hidden
+/// state `grad_last` (rows, hidden), the gradients of the raw input (rows, steps, raw width)
+/// and, added into `grads`, of the recurrent weight (hidden, 4 hidden), of the input weight
+/// with its bias row (width + 1, 4 hidden) and of the embedding's weight with its bias row
+/// (raw width + 1, width), packed after it. The forward pass is run again to trace the
+/// chunk; the embedded and projected input and the gradients of the earlier hidden states
+/// never leave it.
 #[inline(always)]
 fn backward_last_chunk(
     d: Dims,
     input: &[f32],
     weight_t: &[f32],
-    input_weight: &[f32],
+    weights: LastWeights,
     grad_last: &[f32],
     grads: LastGrads,
 ) {
     let LastGrads {
         input: grad_input,
         weight: grad_weight,
-        input_weight: grad_input_weight,
+        input_weight: grad_packed,
     } = grads;
+    let LastWeights {
+        input_weight,
+        embed,
+    } = weights;
     let (m, h) = (d.rows, d.hidden);
     let g4 = 4 * h;
     let width = input_weight.len() / g4 - 1;
+    let raw = embed.map_or(width, |e| e.raw_width());
+    let mut pre = vec![0.0f32; m * width];
     let mut out = vec![0.0f32; m * d.steps * h];
     let mut trace = Trace {
         gates: vec![0.0; d.steps * m * g4],
         cells: vec![0.0; d.steps * m * h],
     };
     let plan = Plan {
+        embed,
         input_weight: Some(input_weight),
         ..Plan::default()
     };
@@ -554,7 +587,8 @@ fn backward_last_chunk(
     let mut h_prev = vec![0.0f32; m * h];
     let mut step_input = vec![0.0f32; m * width];
     let mut grad_step = vec![0.0f32; m * width];
-    let (grad_iw, grad_bias) = grad_input_weight.split_at_mut(width * g4);
+    let (grad_projection, grad_embed) = grad_packed.split_at_mut((width + 1) * g4);
+    let (grad_iw, grad_bias) = grad_projection.split_at_mut(width * g4);
     for t in (0..d.steps).rev() {
         for r in 0..m {
             let grad_h = if t + 1 == d.steps {
@@ -565,8 +599,18 @@ fn backward_last_chunk(
             gate_gradients(&trace, (m, h), t, r, grad_h, &dh_next, &mut dc, &mut dgates);
             let dg = &dgates[r * g4..(r + 1) * g4];
             grad_bias.iter_mut().zip(dg).for_each(|(a, b)| *a += b);
-            step_input[r * width..(r + 1) * width]
-                .copy_from_slice(&input[(r * d.steps + t) * width..][..width]);
+            let x = &input[(r * d.steps + t) * raw..][..raw];
+            let dst = &mut step_input[r * width..(r + 1) * width];
+            match embed {
+                Some(e) => {
+                    let p = &mut pre[r * width..(r + 1) * width];
+                    e.pre_activation(x, p);
+                    dst.iter_mut()
+                        .zip(p.iter())
+                        .for_each(|(o, y)| *o = e.leaky(*y));
+                }
+                None => dst.copy_from_slice(x),
+            }
         }
         // dW_ih += x_t^T dgates; dx_t = dgates W_ih^T.
         gemm(
@@ -588,8 +632,25 @@ fn backward_last_chunk(
             false,
         );
         for r in 0..m {
-            grad_input[(r * d.steps + t) * width..][..width]
-                .copy_from_slice(&grad_step[r * width..(r + 1) * width]);
+            let g = &grad_step[r * width..(r + 1) * width];
+            let dst = &mut grad_input[(r * d.steps + t) * raw..][..raw];
+            let Some(e) = embed else {
+                dst.copy_from_slice(g);
+                continue;
+            };
+            // Through the leaky ReLU and the embedding's linear layer.
+            let x = &input[(r * d.steps + t) * raw..][..raw];
+            let (embed_weight, _) = e.weight.split_at(raw * width);
+            let (grad_ew, grad_eb) = grad_embed.split_at_mut(raw * width);
+            dst.fill(0.0);
+            for j in 0..width {
+                let dp = g[j] * e.leaky_slope_at(pre[r * width + j]);
+                grad_eb[j] += dp;
+                for k in 0..raw {
+                    grad_ew[k * width + j] += x[k] * dp;
+                    dst[k] += dp * embed_weight[k * width + j];
+                }
+            }
         }
         if t > 0 {
             for r in 0..m {
@@ -618,7 +679,7 @@ fn backward_last_chunk(
 }
 
 /// Where the backward pass of [`RecurrenceLast`] writes the gradients of a block: the raw
-/// input's (written), the recurrent weight's and the input weight's (added to).
+/// input's (written), the recurrent weight's and the packed input-side weights' (added to).
 struct LastGrads<'a> {
     input: &'a mut [f32],
     weight: &'a mut [f32],
@@ -632,7 +693,7 @@ by_processor! {
         d: Dims,
         input: &[f32],
         weight_t: &[f32],
-        input_weight: &[f32],
+        weights: LastWeights<'_>,
         grad_last: &[f32],
         grads: LastGrads<'_>,
     ) => backward_last_block_generic
@@ -643,7 +704,7 @@ fn backward_last_block_generic(
     d: Dims,
     input: &[f32],
     weight_t: &[f32],
-    input_weight: &[f32],
+    weights: LastWeights,
     grad_last: &[f32],
     grads: LastGrads,
 ) {
@@ -652,15 +713,16 @@ fn backward_last_block_generic(
         weight: grad_weight,
         input_weight: grad_input_weight,
     } = grads;
-    let (h, width) = (d.hidden, input_weight.len() / (4 * d.hidden) - 1);
-    let row = d.steps * width;
+    let width = weights.input_weight.len() / (4 * d.hidden) - 1;
+    let h = d.hidden;
+    let row = d.steps * weights.embed.map_or(width, |e| e.raw_width());
     for c in chunks(d.rows) {
         let chunk = Dims { rows: c.len(), ..d };
         backward_last_chunk(
             chunk,
             &input[c.start * row..c.end * row],
             weight_t,
-            input_weight,
+            weights,
             &grad_last[c.start * h..c.end * h],
             LastGrads {
                 input: &mut grad_input[c.start * row..c.end * row],
@@ -791,28 +853,62 @@ impl CustomOp3 for RecurrenceOutput {
     }
 }
 
-/// The input projection, the recurrence and the last hidden state in one operation, for
-/// inference only (no backward pass): (raw input (rows, steps, width), the recurrent weight
-/// transposed (hidden, 4 hidden), the input weight transposed with the summed biases as a last
-/// row (width + 1, 4 hidden)) -> the last hidden state (rows, hidden). Neither the projected
-/// input nor the earlier hidden states are ever written out.
+/// The input projection, the recurrence and the last hidden state in one operation, with its
+/// own backward pass: (raw input (rows, steps, width), the recurrent weight transposed
+/// (hidden, 4 hidden), the input weight transposed with the summed biases as a last row
+/// (width + 1, 4 hidden)) -> the last hidden state (rows, hidden). With an embedding, the
+/// third operand is that input weight flattened and followed by the embedding's weight
+/// transposed with its bias as a last row (raw width + 1, width), flattened. Neither the
+/// embedded or projected input nor the earlier hidden states are ever written out.
 #[derive(Debug, Clone, Default)]
 pub struct RecurrenceLast {
     /// An input embedding (linear + leaky ReLU) applied first, step by step: the raw input is
     /// then (rows, steps, raw width) and the input weight's width is the embedding's.
-    pub embed: Option<EmbedWeights>,
+    pub embed: Option<EmbedShape>,
 }
 
-/// The weights of an input embedding fused into [`RecurrenceLast`].
-#[derive(Debug, Clone)]
-pub struct EmbedWeights {
-    /// The weight transposed with the bias as a last row (raw width + 1, embedded width),
-    /// row-major.
-    pub weight: Vec<f32>,
+/// The shape of an input embedding fused into [`RecurrenceLast`].
+#[derive(Debug, Clone, Copy)]
+pub struct EmbedShape {
     /// The embedded width.
     pub width: usize,
     /// The leaky ReLU's slope for negative values.
     pub slope: f32,
+}
+
+impl RecurrenceLast {
+    /// The input-side weights in `packed` (the third operand) for a raw width `raw`.
+    fn weights<'a>(
+        &self,
+        raw: usize,
+        hidden: usize,
+        packed: &'a [f32],
+        shape: &Shape,
+    ) -> Result<LastWeights<'a>> {
+        let g4 = 4 * hidden;
+        let width = self.embed.map_or(raw, |e| e.width);
+        let projection = (width + 1) * g4;
+        let expected = projection + self.embed.map_or(0, |_| (raw + 1) * width);
+        let fits = match self.embed {
+            Some(_) => width > 0 && packed.len() == expected,
+            None => shape.dims2().ok() == Some((width + 1, g4)),
+        };
+        if !fits {
+            candle_core::bail!(
+                "lstm recurrence last: input-side weights {shape:?} for a raw width of {raw}, hidden size {hidden} and embedding {:?} (expected {expected} values)",
+                self.embed
+            );
+        }
+        let (input_weight, embed_weight) = packed.split_at(projection);
+        Ok(LastWeights {
+            input_weight,
+            embed: self.embed.map(|e| Embed {
+                weight: embed_weight,
+                width: e.width,
+                slope: e.slope,
+            }),
+        })
+    }
 }
 
 impl CustomOp3 for RecurrenceLast {
@@ -831,26 +927,10 @@ impl CustomOp3 for RecurrenceLast {
     ) -> Result<(CpuStorage, Shape)> {
         let (rows, steps, raw) = l1.shape().dims3()?;
         let (hidden, g4) = l2.shape().dims2()?;
-        let embed = self.embed.as_ref().map(|e| Embed {
-            weight: &e.weight,
-            width: e.width,
-            slope: e.slope,
-        });
-        if let Some(e) = embed
-            && (e.width == 0 || e.weight.len() != (raw + 1) * e.width)
-        {
+        if g4 != 4 * hidden {
             candle_core::bail!(
-                "lstm recurrence last: an embedding of {} values for a raw width of {raw}",
-                e.weight.len()
-            );
-        }
-        let width = embed.map_or(raw, |e| e.width);
-        if g4 != 4 * hidden || l3.shape().dims2()? != (width + 1, g4) {
-            candle_core::bail!(
-                "lstm recurrence last: input {:?}, recurrent weight {:?} and input weight {:?} do not fit",
-                l1.shape(),
-                l2.shape(),
-                l3.shape()
+                "lstm recurrence last: recurrent weight {:?} is not (hidden, 4 hidden)",
+                l2.shape()
             );
         }
         let d = Dims {
@@ -861,10 +941,15 @@ impl CustomOp3 for RecurrenceLast {
         };
         let input = contiguous_f32(s1, l1, "the input")?;
         let weight = contiguous_f32(s2, l2, "the recurrent weight")?;
-        let input_weight = contiguous_f32(s3, l3, "the input weight")?;
+        let weights = self.weights(
+            raw,
+            hidden,
+            contiguous_f32(s3, l3, "the input weight")?,
+            l3.shape(),
+        )?;
         let plan = Plan {
-            embed,
-            input_weight: Some(input_weight),
+            embed: weights.embed,
+            input_weight: Some(weights.input_weight),
             last_only: true,
             ..Plan::default()
         };
@@ -876,9 +961,9 @@ impl CustomOp3 for RecurrenceLast {
         Ok((CpuStorage::F32(out), Shape::from((rows, hidden))))
     }
 
-    /// Gradients of the raw input, the recurrent weight and the input weight (its bias row
-    /// included) from the last hidden state's; blocks of rows on the thread pool. Without an
-    /// embedding only (the embedding is fused for inference).
+    /// Gradients of the raw input, the recurrent weight and the input-side weights (bias
+    /// rows and embedding included, packed as the operand) from the last hidden state's;
+    /// blocks of rows on the thread pool.
     fn bwd(
         &self,
         input: &Tensor,
@@ -887,10 +972,7 @@ impl CustomOp3 for RecurrenceLast {
         _res: &Tensor,
         grad_res: &Tensor,
     ) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
-        if self.embed.is_some() {
-            candle_core::bail!("lstm recurrence last: no backward pass with a fused embedding");
-        }
-        let (rows, steps, width) = input.dims3()?;
+        let (rows, steps, raw) = input.dims3()?;
         let (hidden, g4) = weight.dims2()?;
         let d = Dims {
             rows,
@@ -902,12 +984,13 @@ impl CustomOp3 for RecurrenceLast {
         let w = weight.contiguous()?.flatten_all()?.to_vec1::<f32>()?;
         let iw = input_weight.contiguous()?.flatten_all()?.to_vec1::<f32>()?;
         let dy = grad_res.contiguous()?.flatten_all()?.to_vec1::<f32>()?;
+        let weights = self.weights(raw, hidden, &iw, input_weight.shape())?;
         let mut dx = vec![0.0f32; x.len()];
         let parts = blocks(rows);
         let mut dws: Vec<(Vec<f32>, Vec<f32>)> =
             vec![(vec![0.0f32; hidden * g4], vec![0.0f32; iw.len()]); parts.len()];
         if steps > 0 {
-            let row = steps * width;
+            let row = steps * raw;
             rayon::scope(|scope| {
                 let mut rest = dx.as_mut_slice();
                 for (part, (dw, diw)) in parts.iter().zip(dws.iter_mut()) {
@@ -919,13 +1002,13 @@ impl CustomOp3 for RecurrenceLast {
                     };
                     let x = &x[part.start * row..part.end * row];
                     let dy = &dy[part.start * hidden..part.end * hidden];
-                    let (w, iw) = (&w, &iw);
+                    let w = &w;
                     let grads = LastGrads {
                         input: mine,
                         weight: dw,
                         input_weight: diw,
                     };
-                    scope.spawn(move |_| backward_last_block(block, x, w, iw, dy, grads));
+                    scope.spawn(move |_| backward_last_block(block, x, w, weights, dy, grads));
                 }
             });
         }

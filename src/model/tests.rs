@@ -328,11 +328,46 @@ fn the_fused_embedding_projection_and_recurrence_match_the_layers_apart() {
         let vb = candle_nn::VarBuilder::from_varmap(&vars, candle_core::DType::F32, &device);
         let embed = candle_nn::linear(raw, width, vb.pp("embed")).unwrap();
         let layer = lstm::Lstm::new(width, hidden, vb.pp("lstm")).unwrap();
-        let x = candle_core::Tensor::randn(0f32, 1.5, (rows, steps, raw), &device).unwrap();
-        let apart = layer.last_hidden_embedded(&x, &embed, 0.1, true).unwrap();
-        let fused = layer.last_hidden_embedded(&x, &embed, 0.1, false).unwrap();
-        assert_eq!(fused.dims(), &[rows, hidden]);
-        let max_diff = max_abs_diff(&fused, &apart);
-        assert!(max_diff < 1e-5, "fused embedding differs by {max_diff}");
+        let x = candle_core::Var::from_tensor(
+            &candle_core::Tensor::randn(0f32, 1.5, (rows, steps, raw), &device).unwrap(),
+        )
+        .unwrap();
+        let embedded = lstm::linear_leaky(&embed, &x, 0.1, true).unwrap();
+        let apart = layer.last_hidden_apart(&embedded).unwrap();
+        for train in [true, false] {
+            let fused = layer.last_hidden_embedded(&x, &embed, 0.1, train).unwrap();
+            assert_eq!(fused.dims(), &[rows, hidden]);
+            let max_diff = max_abs_diff(&fused, &apart);
+            assert!(max_diff < 1e-5, "fused embedding differs by {max_diff}");
+        }
+        // The fused backward pass: the same gradients of the input and of every weight,
+        // the embedding's included.
+        let probe = candle_core::Tensor::randn(0f32, 1.0, (rows, hidden), &device).unwrap();
+        let loss = |h: candle_core::Tensor| (h * &probe).unwrap().sum_all().unwrap();
+        let grads_apart = loss(apart).backward().unwrap();
+        let grads_fused = loss(layer.last_hidden_embedded(&x, &embed, 0.1, true).unwrap())
+            .backward()
+            .unwrap();
+        let mut tensors: Vec<(String, candle_core::Tensor)> =
+            vec![("input".into(), x.as_tensor().clone())];
+        for (name, var) in vars.data().lock().unwrap().iter() {
+            tensors.push((name.clone(), var.as_tensor().clone()));
+        }
+        assert_eq!(tensors.len(), 7);
+        for (name, t) in tensors {
+            let (a, f) = (grads_apart.get(&t).unwrap(), grads_fused.get(&t).unwrap());
+            let scale = a
+                .abs()
+                .unwrap()
+                .max_all()
+                .unwrap()
+                .to_scalar::<f32>()
+                .unwrap();
+            let max_diff = max_abs_diff(a, f);
+            assert!(
+                max_diff <= 1e-4 * scale.max(1.0),
+                "gradient of {name} differs by {max_diff} (scale {scale})"
+            );
+        }
     }
 }
