@@ -569,6 +569,7 @@ fn backward_last_chunk(
     let width = input_weight.len() / g4 - 1;
     let raw = embed.map_or(width, |e| e.raw_width());
     let mut pre = vec![0.0f32; m * width];
+    let mut embed_grad = vec![0.0f32; width];
     let mut out = vec![0.0f32; m * d.steps * h];
     let mut trace = Trace {
         gates: vec![0.0; d.steps * m * g4],
@@ -640,16 +641,17 @@ fn backward_last_chunk(
             };
             // Through the leaky ReLU and the embedding's linear layer.
             let x = &input[(r * d.steps + t) * raw..][..raw];
-            let (embed_weight, _) = e.weight.split_at(raw * width);
+            let dp = &mut embed_grad[..width];
+            for ((v, g), y) in dp.iter_mut().zip(g).zip(&pre[r * width..(r + 1) * width]) {
+                *v = g * e.leaky_slope_at(*y);
+            }
             let (grad_ew, grad_eb) = grad_embed.split_at_mut(raw * width);
-            dst.fill(0.0);
-            for j in 0..width {
-                let dp = g[j] * e.leaky_slope_at(pre[r * width + j]);
-                grad_eb[j] += dp;
-                for k in 0..raw {
-                    grad_ew[k * width + j] += x[k] * dp;
-                    dst[k] += dp * embed_weight[k * width + j];
-                }
+            grad_eb.iter_mut().zip(dp.iter()).for_each(|(a, v)| *a += v);
+            for (k, (&xk, out)) in x.iter().zip(dst.iter_mut()).enumerate() {
+                let row = &mut grad_ew[k * width..(k + 1) * width];
+                row.iter_mut().zip(dp.iter()).for_each(|(a, v)| *a += xk * v);
+                let w = &e.weight[k * width..(k + 1) * width];
+                *out = w.iter().zip(dp.iter()).map(|(w, v)| w * v).sum();
             }
         }
         if t > 0 {
