@@ -59,6 +59,8 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 fn main() {
+    // SAFETY: the first statement of main: no other thread exists yet.
+    unsafe { roundview::pin_thread_count() };
     let reps: usize = std::env::args()
         .skip_while(|a| a != "--reps")
         .nth(1)

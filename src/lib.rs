@@ -42,3 +42,19 @@ pub fn keep_freed_pages() {
         unsafe { libmimalloc_sys::mi_option_set(MI_OPTION_PURGE_DELAY, -1) };
     });
 }
+
+/// Fixes the worker count candle reads before every matrix product. Unless
+/// `RAYON_NUM_THREADS` is set, candle asks the operating system for the processor count at
+/// each product (reading /proc and sysfs: a few percent of a training step); this sets the
+/// variable once to the count candle would find.
+///
+/// # Safety
+/// Changes the process environment: call it before any other thread exists (at the start
+/// of `main`), as `std::env::set_var` requires.
+pub unsafe fn pin_thread_count() {
+    if std::env::var_os("RAYON_NUM_THREADS").is_none() {
+        let threads = candle_core::utils::get_num_threads();
+        // SAFETY: the caller guarantees that no other thread runs yet.
+        unsafe { std::env::set_var("RAYON_NUM_THREADS", threads.to_string()) };
+    }
+}

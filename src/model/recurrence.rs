@@ -649,7 +649,9 @@ fn backward_last_chunk(
             grad_eb.iter_mut().zip(dp.iter()).for_each(|(a, v)| *a += v);
             for (k, (&xk, out)) in x.iter().zip(dst.iter_mut()).enumerate() {
                 let row = &mut grad_ew[k * width..(k + 1) * width];
-                row.iter_mut().zip(dp.iter()).for_each(|(a, v)| *a += xk * v);
+                row.iter_mut()
+                    .zip(dp.iter())
+                    .for_each(|(a, v)| *a += xk * v);
                 let w = &e.weight[k * width..(k + 1) * width];
                 *out = w.iter().zip(dp.iter()).map(|(w, v)| w * v).sum();
             }
