@@ -1,13 +1,15 @@
 #!/usr/bin/env bash
 # Trains the four shipped variants on the synthetic training set (tools/make_training_set.sh)
 # and evaluates them together. Each epoch sees at most MAX_SAMPLES training samples, drawn anew
-# every epoch (training runs at about 2,000 samples/s here; the shipped models used 100,000, a
-# full epoch of the 475k training samples takes about 4 minutes).
+# every epoch; 0 (the default, as the shipped models) means every training sample: the method's
+# 5 + 3 full epochs of the 475,519 training samples, about 20 minutes per model here (about
+# 3,000 samples/s on one core of this machine; two variants can train side by side with
+# RAYON_NUM_THREADS=1).
 # The test-split figures use 20,000 (per model) and 30,000 (the table) evenly spaced test samples.
 # usage: [VARIANTS="3d-a 3d-m 3d 2d"] tools/train_models.sh DATASET_DIR [MAX_SAMPLES]
 set -euo pipefail
 data="${1:?usage: tools/train_models.sh DATASET_DIR [MAX_SAMPLES]}"
-max="${2:-100000}"
+max="${2:-0}"
 cd "$(dirname "$0")/.."
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/roundview-target}"
 cargo build --release --quiet
