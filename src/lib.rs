@@ -46,7 +46,8 @@ pub fn keep_freed_pages() {
 /// Fixes the worker count candle reads before every matrix product. Unless
 /// `RAYON_NUM_THREADS` is set, candle asks the operating system for the processor count at
 /// each product (reading /proc and sysfs: a few percent of a training step); this sets the
-/// variable once to the count candle would find.
+/// variable once to the count candle would find (the physical cores), which rayon's global
+/// pool then uses as well (instead of every logical processor).
 ///
 /// # Safety
 /// Changes the process environment: call it before any other thread exists (at the start
