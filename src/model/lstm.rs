@@ -86,7 +86,12 @@ impl Lstm {
         }
         // Projection, recurrence and the last state in one operation, with its own backward
         // pass for training.
-        self.last_hidden_fused(x, &self.input_weight()?, RecurrenceLast::default(), train)
+        self.last_hidden_fused(
+            x,
+            &self.input_weight()?,
+            RecurrenceLast::new(None, train),
+            train,
+        )
     }
 
     /// The input weight transposed with the summed biases as a last row (input + 1,
@@ -105,7 +110,7 @@ impl Lstm {
         let projected =
             self.project(&x.reshape((b * t, input))?, true)?
                 .reshape((b, t, 4 * self.hidden))?;
-        let hidden = projected.apply_op2(&self.recurrent_weight()?, Recurrence { steps: t })?;
+        let hidden = projected.apply_op2(&self.recurrent_weight()?, Recurrence::new(t))?;
         hidden.narrow(1, t - 1, 1)?.squeeze(1)
     }
 
@@ -137,12 +142,11 @@ impl Lstm {
             ],
             0,
         )?;
-        let op = RecurrenceLast {
-            embed: Some(EmbedShape {
-                width,
-                slope: slope as f32,
-            }),
+        let embed = EmbedShape {
+            width,
+            slope: slope as f32,
         };
+        let op = RecurrenceLast::new(Some(embed), train);
         self.last_hidden_fused(x, &packed, op, train)
     }
 
@@ -170,7 +174,8 @@ impl Lstm {
     /// returns every hidden state (M, steps, hidden).
     pub fn unroll_constant(&self, projected: &Tensor, steps: usize) -> Result<Tensor> {
         let projected = projected.unsqueeze(1)?.contiguous()?;
-        projected.apply_op2(&self.recurrent_weight()?, Recurrence { steps })
+        // For training (the only use): the forward pass keeps its trace for the backward.
+        projected.apply_op2(&self.recurrent_weight()?, Recurrence::keeping_trace(steps))
     }
 
     /// [`Lstm::unroll_constant`] followed by `output` at every step, in one fused operation

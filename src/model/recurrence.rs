@@ -6,6 +6,8 @@
 //!
 //! Gates are laid out as PyTorch's: i, f, g, o, each `hidden` wide.
 
+use std::sync::Mutex;
+
 use candle_core::{CpuStorage, CustomOp2, CustomOp3, Layout, Result, Shape, Tensor};
 
 /// Rows below which one thread runs the whole recurrence.
@@ -234,11 +236,64 @@ struct Plan<'a> {
 /// in the core's cache from step to step.
 const CHUNK_ROWS: usize = 64;
 
-/// What the forward pass of a chunk keeps per step for its backward pass: activated gates
-/// (i, f, g, o) and cell states, (steps, rows, 4 hidden) and (steps, rows, hidden).
-struct Trace {
+/// Where the forward pass of a chunk keeps, per step, what its backward pass needs: activated
+/// gates (i, f, g, o) and cell states, (steps, rows, 4 hidden) and (steps, rows, hidden).
+struct Trace<'a> {
+    gates: &'a mut [f32],
+    cells: &'a mut [f32],
+}
+
+impl Trace<'_> {
+    /// The part of a block's trace that belongs to its rows `rows` (chunks and blocks are
+    /// laid out one after another).
+    fn rows(&mut self, rows: std::ops::Range<usize>, d: Dims) -> Trace<'_> {
+        let (g4, h, t) = (4 * d.hidden, d.hidden, d.steps);
+        Trace {
+            gates: &mut self.gates[rows.start * t * g4..rows.end * t * g4],
+            cells: &mut self.cells[rows.start * t * h..rows.end * t * h],
+        }
+    }
+}
+
+/// A chunk's (or block's) trace as the forward pass left it, with every hidden state
+/// (rows, steps, hidden), for the backward pass.
+#[derive(Debug, Clone, Copy)]
+struct Saved<'a> {
+    gates: &'a [f32],
+    cells: &'a [f32],
+    hidden: &'a [f32],
+}
+
+impl<'a> Saved<'a> {
+    /// The part for rows `rows`.
+    fn rows(self, rows: std::ops::Range<usize>, d: Dims) -> Saved<'a> {
+        let (g4, h, t) = (4 * d.hidden, d.hidden, d.steps);
+        Saved {
+            gates: &self.gates[rows.start * t * g4..rows.end * t * g4],
+            cells: &self.cells[rows.start * t * h..rows.end * t * h],
+            hidden: &self.hidden[rows.start * t * h..rows.end * t * h],
+        }
+    }
+}
+
+/// The trace a training forward pass keeps for the backward pass of the same operation
+/// (gates and cells as [`Trace`] lays them out, block after block).
+#[derive(Debug, Default)]
+struct KeptTrace {
     gates: Vec<f32>,
     cells: Vec<f32>,
+    /// Every hidden state (rows, steps, hidden), where the operation's result is not.
+    hidden: Vec<f32>,
+}
+
+/// Takes what a training forward pass kept out of `kept` (nothing kept: empty).
+fn take_kept(kept: &Option<Mutex<KeptTrace>>) -> Result<KeptTrace> {
+    match kept {
+        Some(kept) => Ok(std::mem::take(&mut *kept.lock().map_err(|_| {
+            candle_core::Error::Msg("lstm recurrence: trace poisoned".into())
+        })?)),
+        None => Ok(KeptTrace::default()),
+    }
 }
 
 /// Runs one chunk of rows through every step and writes what `plan` asks for into `out`:
@@ -251,7 +306,7 @@ fn forward_chunk(
     weight_t: &[f32],
     plan: Plan,
     out: &mut [f32],
-    mut trace: Option<&mut Trace>,
+    mut trace: Option<Trace>,
 ) {
     let (m, h) = (d.rows, d.hidden);
     let g4 = 4 * h;
@@ -347,7 +402,7 @@ fn forward_chunk(
                 }
             }
         }
-        if let Some(trace) = trace.as_deref_mut() {
+        if let Some(trace) = trace.as_mut() {
             trace.gates[t * m * g4..(t + 1) * m * g4].copy_from_slice(&gates);
             trace.cells[t * m * h..(t + 1) * m * h].copy_from_slice(&cell);
         }
@@ -403,11 +458,19 @@ by_processor! {
         weight_t: &[f32],
         plan: Plan,
         out: &mut [f32],
+        trace: Option<Trace<'_>>,
     ) => forward_block_generic
 }
 
 #[inline(always)]
-fn forward_block_generic(d: Dims, input: &[f32], weight_t: &[f32], plan: Plan, out: &mut [f32]) {
+fn forward_block_generic(
+    d: Dims,
+    input: &[f32],
+    weight_t: &[f32],
+    plan: Plan,
+    out: &mut [f32],
+    mut trace: Option<Trace>,
+) {
     let (input_row, out_row) = (d.input_row(plan), d.out_row(plan));
     for c in chunks(d.rows) {
         let chunk = Dims { rows: c.len(), ..d };
@@ -417,7 +480,7 @@ fn forward_block_generic(d: Dims, input: &[f32], weight_t: &[f32], plan: Plan, o
             weight_t,
             plan,
             &mut out[c.start * out_row..c.end * out_row],
-            None,
+            trace.as_mut().map(|t| t.rows(c.clone(), d)),
         );
     }
 }
@@ -428,7 +491,7 @@ fn forward_block_generic(d: Dims, input: &[f32], weight_t: &[f32], plan: Plan, o
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn gate_gradients(
-    trace: &Trace,
+    (gates, cells): (&[f32], &[f32]),
     (m, h): (usize, usize),
     t: usize,
     r: usize,
@@ -438,18 +501,18 @@ fn gate_gradients(
     dgates: &mut [f32],
 ) {
     let g4 = 4 * h;
-    let g = &trace.gates[t * m * g4 + r * g4..][..g4];
+    let g = &gates[t * m * g4 + r * g4..][..g4];
     let (i, f, gg, o) = (&g[..h], &g[h..2 * h], &g[2 * h..3 * h], &g[3 * h..]);
-    let cells = &trace.cells[t * m * h + r * h..][..h];
+    let cell = &cells[t * m * h + r * h..][..h];
     let dg = &mut dgates[r * g4..(r + 1) * g4];
     for k in 0..h {
         let dh = grad_h[k] + dh_next[r * h + k];
         let c_prev = if t > 0 {
-            trace.cells[(t - 1) * m * h + r * h + k]
+            cells[(t - 1) * m * h + r * h + k]
         } else {
             0.0
         };
-        let tc = tanh(cells[k]);
+        let tc = tanh(cell[k]);
         let dcell = dh * o[k] * (1.0 - tc * tc) + dc[r * h + k];
         dg[k] = dcell * gg[k] * i[k] * (1.0 - i[k]);
         dg[h + k] = dcell * c_prev * f[k] * (1.0 - f[k]);
@@ -461,8 +524,8 @@ fn gate_gradients(
 
 /// Backward pass of one chunk of rows: from the gradient of every hidden state, the
 /// gradients of the projected input (same layout as the input) and, added into
-/// `grad_weight`, of the recurrent weight (hidden, 4 hidden). The forward pass is run again
-/// to trace the chunk.
+/// `grad_weight`, of the recurrent weight (hidden, 4 hidden). From the forward pass's trace
+/// when it kept one (`saved`), else the forward pass is run again to trace the chunk.
 #[inline(always)]
 fn backward_chunk(
     d: Dims,
@@ -471,22 +534,32 @@ fn backward_chunk(
     grad_out: &[f32],
     grad_input: &mut [f32],
     grad_weight: &mut [f32],
+    saved: Option<Saved>,
 ) {
     let (m, h) = (d.rows, d.hidden);
     let g4 = 4 * h;
-    let mut out = vec![0.0f32; m * d.steps * h];
-    let mut trace = Trace {
-        gates: vec![0.0; d.steps * m * g4],
-        cells: vec![0.0; d.steps * m * h],
+    let (mut own_out, mut own_gates, mut own_cells);
+    let (out, trace_gates, trace_cells) = match saved {
+        Some(s) => (s.hidden, s.gates, s.cells),
+        None => {
+            own_out = vec![0.0f32; m * d.steps * h];
+            own_gates = vec![0.0f32; d.steps * m * g4];
+            own_cells = vec![0.0f32; d.steps * m * h];
+            let trace = Trace {
+                gates: &mut own_gates,
+                cells: &mut own_cells,
+            };
+            forward_chunk(
+                d,
+                input,
+                weight_t,
+                Plan::default(),
+                &mut own_out,
+                Some(trace),
+            );
+            (&own_out[..], &own_gates[..], &own_cells[..])
+        }
     };
-    forward_chunk(
-        d,
-        input,
-        weight_t,
-        Plan::default(),
-        &mut out,
-        Some(&mut trace),
-    );
     let mut dh_next = vec![0.0f32; m * h];
     let mut dc = vec![0.0f32; m * h];
     let mut dgates = vec![0.0f32; m * g4];
@@ -494,7 +567,16 @@ fn backward_chunk(
     for t in (0..d.steps).rev() {
         for r in 0..m {
             let grad_h = &grad_out[(r * d.steps + t) * h..][..h];
-            gate_gradients(&trace, (m, h), t, r, grad_h, &dh_next, &mut dc, &mut dgates);
+            gate_gradients(
+                (trace_gates, trace_cells),
+                (m, h),
+                t,
+                r,
+                grad_h,
+                &dh_next,
+                &mut dc,
+                &mut dgates,
+            );
             let dg = &dgates[r * g4..(r + 1) * g4];
             let at = d.input_at(t);
             let dst = &mut grad_input[(r * d.input_steps() + at) * g4..][..g4];
@@ -554,6 +636,7 @@ fn backward_last_chunk(
     weights: LastWeights,
     grad_last: &[f32],
     grads: LastGrads,
+    saved: Option<Saved>,
 ) {
     let LastGrads {
         input: grad_input,
@@ -570,17 +653,26 @@ fn backward_last_chunk(
     let raw = embed.map_or(width, |e| e.raw_width());
     let mut pre = vec![0.0f32; m * width];
     let mut embed_grad = vec![0.0f32; width];
-    let mut out = vec![0.0f32; m * d.steps * h];
-    let mut trace = Trace {
-        gates: vec![0.0; d.steps * m * g4],
-        cells: vec![0.0; d.steps * m * h],
+    let (mut own_out, mut own_gates, mut own_cells);
+    let (out, trace_gates, trace_cells) = match saved {
+        Some(s) => (s.hidden, s.gates, s.cells),
+        None => {
+            own_out = vec![0.0f32; m * d.steps * h];
+            own_gates = vec![0.0f32; d.steps * m * g4];
+            own_cells = vec![0.0f32; d.steps * m * h];
+            let plan = Plan {
+                embed,
+                input_weight: Some(input_weight),
+                ..Plan::default()
+            };
+            let trace = Trace {
+                gates: &mut own_gates,
+                cells: &mut own_cells,
+            };
+            forward_chunk(d, input, weight_t, plan, &mut own_out, Some(trace));
+            (&own_out[..], &own_gates[..], &own_cells[..])
+        }
     };
-    let plan = Plan {
-        embed,
-        input_weight: Some(input_weight),
-        ..Plan::default()
-    };
-    forward_chunk(d, input, weight_t, plan, &mut out, Some(&mut trace));
     let zero = vec![0.0f32; h];
     let mut dh_next = vec![0.0f32; m * h];
     let mut dc = vec![0.0f32; m * h];
@@ -597,7 +689,16 @@ fn backward_last_chunk(
             } else {
                 &zero
             };
-            gate_gradients(&trace, (m, h), t, r, grad_h, &dh_next, &mut dc, &mut dgates);
+            gate_gradients(
+                (trace_gates, trace_cells),
+                (m, h),
+                t,
+                r,
+                grad_h,
+                &dh_next,
+                &mut dc,
+                &mut dgates,
+            );
             let dg = &dgates[r * g4..(r + 1) * g4];
             grad_bias.iter_mut().zip(dg).for_each(|(a, b)| *a += b);
             let x = &input[(r * d.steps + t) * raw..][..raw];
@@ -700,6 +801,7 @@ by_processor! {
         weights: LastWeights<'_>,
         grad_last: &[f32],
         grads: LastGrads<'_>,
+        saved: Option<Saved<'_>>,
     ) => backward_last_block_generic
 }
 
@@ -711,6 +813,7 @@ fn backward_last_block_generic(
     weights: LastWeights,
     grad_last: &[f32],
     grads: LastGrads,
+    saved: Option<Saved>,
 ) {
     let LastGrads {
         input: grad_input,
@@ -733,6 +836,7 @@ fn backward_last_block_generic(
                 weight: grad_weight,
                 input_weight: grad_input_weight,
             },
+            saved.map(|s| s.rows(c.clone(), d)),
         );
     }
 }
@@ -746,6 +850,7 @@ by_processor! {
         grad_out: &[f32],
         grad_input: &mut [f32],
         grad_weight: &mut [f32],
+        saved: Option<Saved<'_>>,
     ) => backward_block_generic
 }
 
@@ -757,6 +862,7 @@ fn backward_block_generic(
     grad_out: &[f32],
     grad_input: &mut [f32],
     grad_weight: &mut [f32],
+    saved: Option<Saved>,
 ) {
     let (h, g4, ti) = (d.hidden, 4 * d.hidden, d.input_steps());
     for c in chunks(d.rows) {
@@ -768,6 +874,7 @@ fn backward_block_generic(
             &grad_out[c.start * d.steps * h..c.end * d.steps * h],
             &mut grad_input[c.start * ti * g4..c.end * ti * g4],
             grad_weight,
+            saved.map(|s| s.rows(c.clone(), d)),
         );
     }
 }
@@ -783,14 +890,29 @@ fn blocks(rows: usize) -> Vec<std::ops::Range<usize>> {
         .collect()
 }
 
-/// Runs the forward pass of every row, blocks of rows on the thread pool.
-fn run_forward(d: Dims, input: &[f32], weight: &[f32], plan: Plan) -> Vec<f32> {
+/// Runs the forward pass of every row, blocks of rows on the thread pool, keeping the trace
+/// in `kept` if there is one (sized here).
+fn run_forward(
+    d: Dims,
+    input: &[f32],
+    weight: &[f32],
+    plan: Plan,
+    kept: Option<&mut KeptTrace>,
+) -> Vec<f32> {
     let (input_row, out_row) = (d.input_row(plan), d.out_row(plan));
     let mut out = vec![0.0f32; d.rows * out_row];
+    let mut trace = kept.map(|k| {
+        k.gates = vec![0.0f32; d.rows * d.steps * 4 * d.hidden];
+        k.cells = vec![0.0f32; d.rows * d.steps * d.hidden];
+        Trace {
+            gates: &mut k.gates,
+            cells: &mut k.cells,
+        }
+    });
     let parts = blocks(d.rows);
     if parts.len() <= 1 {
         // One block (small batches): run here, without handing work to the pool.
-        forward_block(d, input, weight, plan, &mut out);
+        forward_block(d, input, weight, plan, &mut out, trace);
     } else {
         rayon::scope(|scope| {
             let mut rest = out.as_mut_slice();
@@ -802,7 +924,21 @@ fn run_forward(d: Dims, input: &[f32], weight: &[f32], plan: Plan) -> Vec<f32> {
                     ..d
                 };
                 let input = &input[part.start * input_row..part.end * input_row];
-                scope.spawn(move |_| forward_block(block, input, weight, plan, mine));
+                // Each block's trace is its own rows' part (blocks are consecutive).
+                let block_trace = trace.as_mut().map(|t| {
+                    let (g4, h, s) = (4 * d.hidden, d.hidden, d.steps);
+                    let gates = std::mem::take(&mut t.gates);
+                    let cells = std::mem::take(&mut t.cells);
+                    let (g_mine, g_rest) = gates.split_at_mut(part.len() * s * g4);
+                    let (c_mine, c_rest) = cells.split_at_mut(part.len() * s * h);
+                    t.gates = g_rest;
+                    t.cells = c_rest;
+                    Trace {
+                        gates: g_mine,
+                        cells: c_mine,
+                    }
+                });
+                scope.spawn(move |_| forward_block(block, input, weight, plan, mine, block_trace));
             }
         });
     }
@@ -833,7 +969,7 @@ impl CustomOp3 for RecurrenceOutput {
         s3: &CpuStorage,
         l3: &Layout,
     ) -> Result<(CpuStorage, Shape)> {
-        let d = Recurrence { steps: self.steps }.dims(l1.shape(), l2.shape())?;
+        let d = Recurrence::new(self.steps).dims(l1.shape(), l2.shape())?;
         let (rows_w, outputs) = l3.shape().dims2()?;
         if rows_w != d.hidden + 1 {
             candle_core::bail!(
@@ -849,7 +985,7 @@ impl CustomOp3 for RecurrenceOutput {
             output: Some(output),
             ..Plan::default()
         };
-        let out = run_forward(d, input, weight, plan);
+        let out = run_forward(d, input, weight, plan, None);
         Ok((
             CpuStorage::F32(out),
             Shape::from((d.rows, d.steps, outputs)),
@@ -864,11 +1000,14 @@ impl CustomOp3 for RecurrenceOutput {
 /// third operand is that input weight flattened and followed by the embedding's weight
 /// transposed with its bias as a last row (raw width + 1, width), flattened. Neither the
 /// embedded or projected input nor the earlier hidden states are ever written out.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Default)]
 pub struct RecurrenceLast {
     /// An input embedding (linear + leaky ReLU) applied first, step by step: the raw input is
     /// then (rows, steps, raw width) and the input weight's width is the embedding's.
     pub embed: Option<EmbedShape>,
+    /// For training: the forward pass keeps its trace and every hidden state for the
+    /// backward pass, which then does not run the forward pass again (`None`: nothing kept).
+    kept: Option<Mutex<KeptTrace>>,
 }
 
 /// The shape of an input embedding fused into [`RecurrenceLast`].
@@ -881,6 +1020,15 @@ pub struct EmbedShape {
 }
 
 impl RecurrenceLast {
+    /// The operation with the embedding `embed`, if any; with `train` the forward pass keeps
+    /// its trace for the backward pass.
+    pub fn new(embed: Option<EmbedShape>, train: bool) -> RecurrenceLast {
+        RecurrenceLast {
+            embed,
+            kept: train.then(|| Mutex::new(KeptTrace::default())),
+        }
+    }
+
     /// The input-side weights in `packed` (the third operand) for a raw width `raw`.
     fn weights<'a>(
         &self,
@@ -957,10 +1105,27 @@ impl CustomOp3 for RecurrenceLast {
             last_only: true,
             ..Plan::default()
         };
-        let out = if steps == 0 {
-            vec![0.0; rows * hidden]
-        } else {
-            run_forward(d, input, weight, plan)
+        let out = match &self.kept {
+            _ if steps == 0 => vec![0.0; rows * hidden],
+            None => run_forward(d, input, weight, plan, None),
+            Some(kept) => {
+                // Every hidden state, kept for the backward pass; the result is the last.
+                let mut kept = kept.lock().map_err(|_| {
+                    candle_core::Error::Msg("lstm recurrence: trace poisoned".into())
+                })?;
+                let every = Plan {
+                    last_only: false,
+                    ..plan
+                };
+                let all = run_forward(d, input, weight, every, Some(&mut kept));
+                let last = all
+                    .chunks_exact(steps * hidden)
+                    .flat_map(|row| &row[(steps - 1) * hidden..])
+                    .copied()
+                    .collect();
+                kept.hidden = all;
+                last
+            }
         };
         Ok((CpuStorage::F32(out), Shape::from((rows, hidden))))
     }
@@ -989,6 +1154,12 @@ impl CustomOp3 for RecurrenceLast {
         let iw = input_weight.contiguous()?.flatten_all()?.to_vec1::<f32>()?;
         let dy = grad_res.contiguous()?.flatten_all()?.to_vec1::<f32>()?;
         let weights = self.weights(raw, hidden, &iw, input_weight.shape())?;
+        let kept = take_kept(&self.kept)?;
+        let saved = (rows > 0 && kept.hidden.len() == rows * steps * hidden).then_some(Saved {
+            gates: &kept.gates,
+            cells: &kept.cells,
+            hidden: &kept.hidden,
+        });
         let mut dx = vec![0.0f32; x.len()];
         let parts = blocks(rows);
         let mut dws: Vec<(Vec<f32>, Vec<f32>)> =
@@ -1012,7 +1183,10 @@ impl CustomOp3 for RecurrenceLast {
                         weight: dw,
                         input_weight: diw,
                     };
-                    scope.spawn(move |_| backward_last_block(block, x, w, weights, dy, grads));
+                    let saved = saved.map(|s| s.rows(part.clone(), d));
+                    scope.spawn(move |_| {
+                        backward_last_block(block, x, w, weights, dy, grads, saved)
+                    });
                 }
             });
         }
@@ -1036,10 +1210,29 @@ impl CustomOp3 for RecurrenceLast {
 /// The recurrence as a candle operation: (projected input (rows, T or 1, 4 hidden), the
 /// recurrent weight transposed (hidden, 4 hidden)) -> every hidden state (rows, steps,
 /// hidden), from a zero state.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug)]
 pub struct Recurrence {
     /// Steps to run.
     pub steps: usize,
+    /// For training: the forward pass keeps its trace for the backward pass, which then
+    /// does not run the forward pass again (`None`: nothing kept).
+    kept: Option<Mutex<KeptTrace>>,
+}
+
+impl Recurrence {
+    /// The recurrence of `steps` steps, keeping nothing.
+    pub fn new(steps: usize) -> Recurrence {
+        Recurrence { steps, kept: None }
+    }
+
+    /// The recurrence of `steps` steps for training: the forward pass keeps its trace
+    /// (gates and cells) for the backward pass.
+    pub fn keeping_trace(steps: usize) -> Recurrence {
+        Recurrence {
+            steps,
+            kept: Some(Mutex::new(KeptTrace::default())),
+        }
+    }
 }
 
 fn contiguous_f32<'a>(storage: &'a CpuStorage, layout: &Layout, what: &str) -> Result<&'a [f32]> {
@@ -1091,18 +1284,28 @@ impl CustomOp2 for Recurrence {
         let d = self.dims(l1.shape(), l2.shape())?;
         let input = contiguous_f32(s1, l1, "the projected input")?;
         let weight = contiguous_f32(s2, l2, "the recurrent weight")?;
-        let out = run_forward(d, input, weight, Plan::default());
+        let out = match &self.kept {
+            Some(kept) => {
+                let mut kept = kept.lock().map_err(|_| {
+                    candle_core::Error::Msg("lstm recurrence: trace poisoned".into())
+                })?;
+                run_forward(d, input, weight, Plan::default(), Some(&mut kept))
+            }
+            None => run_forward(d, input, weight, Plan::default(), None),
+        };
         Ok((
             CpuStorage::F32(out),
             Shape::from((d.rows, d.steps, d.hidden)),
         ))
     }
 
+    /// From the trace the forward pass kept, if it kept one (taken: a second backward pass
+    /// runs the forward pass again), and its result, every hidden state.
     fn bwd(
         &self,
         input: &Tensor,
         weight: &Tensor,
-        _res: &Tensor,
+        res: &Tensor,
         grad_res: &Tensor,
     ) -> Result<(Option<Tensor>, Option<Tensor>)> {
         let d = self.dims(input.shape(), weight.shape())?;
@@ -1110,6 +1313,17 @@ impl CustomOp2 for Recurrence {
         let x = input.flatten_all()?.to_vec1::<f32>()?;
         let w = weight.flatten_all()?.to_vec1::<f32>()?;
         let dy = grad_res.contiguous()?.flatten_all()?.to_vec1::<f32>()?;
+        let kept = take_kept(&self.kept)?;
+        let hidden = if kept.gates.len() == d.rows * d.steps * g4 && d.rows > 0 {
+            res.contiguous()?.flatten_all()?.to_vec1::<f32>()?
+        } else {
+            Vec::new()
+        };
+        let saved = (!hidden.is_empty()).then_some(Saved {
+            gates: &kept.gates,
+            cells: &kept.cells,
+            hidden: &hidden,
+        });
         let mut dx = vec![0.0f32; x.len()];
         let parts = blocks(d.rows);
         let mut dws: Vec<Vec<f32>> = vec![vec![0.0f32; h * g4]; parts.len()];
@@ -1125,7 +1339,8 @@ impl CustomOp2 for Recurrence {
                 let x = &x[part.start * ti * g4..part.end * ti * g4];
                 let dy = &dy[part.start * d.steps * h..part.end * d.steps * h];
                 let w = &w;
-                scope.spawn(move |_| backward_block(block, x, w, dy, mine, dw));
+                let saved = saved.map(|s| s.rows(part.clone(), d));
+                scope.spawn(move |_| backward_block(block, x, w, dy, mine, dw, saved));
             }
         });
         let mut dw = vec![0.0f32; h * g4];
@@ -1208,8 +1423,8 @@ mod tests {
             };
             let mut here = vec![0.0; rows * d.out_row(plan)];
             let mut baseline = vec![0.0; rows * d.out_row(plan)];
-            forward_block(d, x, &weight, plan, &mut here);
-            forward_block_generic(d, x, &weight, plan, &mut baseline);
+            forward_block(d, x, &weight, plan, &mut here, None);
+            forward_block_generic(d, x, &weight, plan, &mut baseline, None);
             let diff = here
                 .iter()
                 .zip(&baseline)

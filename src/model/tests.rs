@@ -181,7 +181,7 @@ fn the_fused_recurrence_matches_candles_step_by_step_lstm_with_its_gradients() {
             projected
                 .apply_op2(
                     &weight.t().unwrap().contiguous().unwrap(),
-                    recurrence::Recurrence { steps },
+                    recurrence::Recurrence::keeping_trace(steps),
                 )
                 .unwrap()
         };
@@ -206,6 +206,10 @@ fn the_fused_recurrence_matches_candles_step_by_step_lstm_with_its_gradients() {
         };
         let (gw_fused, gx_fused) = grads_of(&fused);
         let (gw_ref, gx_ref) = grads_of(&reference);
+        // A second backward pass finds the kept trace taken and runs the forward pass again.
+        let (gw_again, gx_again) = grads_of(&fused);
+        assert!(max_abs_diff(&gw_again, &gw_fused) < 1e-6);
+        assert!(max_abs_diff(&gx_again, &gx_fused) < 1e-6);
         for (a, b, what) in [
             (&gw_fused, &gw_ref, "weight"),
             (&gx_fused, &gx_ref, "input"),
@@ -345,9 +349,11 @@ fn the_fused_embedding_projection_and_recurrence_match_the_layers_apart() {
         let probe = candle_core::Tensor::randn(0f32, 1.0, (rows, hidden), &device).unwrap();
         let loss = |h: candle_core::Tensor| (h * &probe).unwrap().sum_all().unwrap();
         let grads_apart = loss(apart).backward().unwrap();
-        let grads_fused = loss(layer.last_hidden_embedded(&x, &embed, 0.1, true).unwrap())
-            .backward()
-            .unwrap();
+        let fused_loss = loss(layer.last_hidden_embedded(&x, &embed, 0.1, true).unwrap());
+        let grads_fused = fused_loss.backward().unwrap();
+        // A second backward pass finds the kept trace taken and runs the forward pass again:
+        // the same gradients.
+        let grads_again = fused_loss.backward().unwrap();
         let mut tensors: Vec<(String, candle_core::Tensor)> =
             vec![("input".into(), x.as_tensor().clone())];
         for (name, var) in vars.data().lock().unwrap().iter() {
@@ -356,6 +362,11 @@ fn the_fused_embedding_projection_and_recurrence_match_the_layers_apart() {
         assert_eq!(tensors.len(), 7);
         for (name, t) in tensors {
             let (a, f) = (grads_apart.get(&t).unwrap(), grads_fused.get(&t).unwrap());
+            let again = max_abs_diff(f, grads_again.get(&t).unwrap());
+            assert!(
+                again < 1e-6,
+                "the second backward pass of {name} differs by {again}"
+            );
             let scale = a
                 .abs()
                 .unwrap()
