@@ -218,12 +218,12 @@ impl Embed<'_> {
 /// What a forward pass reads besides the recurrent weight, and what it writes.
 #[derive(Debug, Clone, Copy, Default)]
 struct Plan<'a> {
-    /// With an input weight: the raw input (rows, steps, raw width) is first embedded step by
-    /// step (in the cache), then projected.
+    /// With an input weight: the raw input (rows, steps, raw width) is first embedded, then
+    /// projected (a chunk's every step at once, in the chunk's own buffer).
     embed: Option<Embed<'a>>,
     /// The input weight transposed with the summed biases as a last row (input width + 1,
-    /// 4 hidden): the input is then raw (rows, steps, input width) and projected step by
-    /// step, in the cache; without it the input is already projected.
+    /// 4 hidden): the input is then raw (rows, steps, input width) and projected chunk by
+    /// chunk, in one gemm for all its steps; without it the input is already projected.
     input_weight: Option<&'a [f32]>,
     /// The output layer's weight transposed with its bias as a last row (hidden + 1,
     /// outputs): the result is then the output layer at every step.
@@ -317,7 +317,38 @@ fn forward_chunk(
     let mut cell = vec![0.0f32; m * h];
     let mut hidden = vec![0.0f32; m * h];
     let mut projected = vec![0.0f32; m * outputs];
-    let mut step_input = vec![0.0f32; m * width];
+    // With an input weight, every step's raw input embedded (if there is an embedding) and
+    // projected before the recurrence, in one gemm: (steps, rows, 4 hidden), biases included.
+    // (No closure here: it would not be compiled for the processor's instructions.)
+    let mut projected_input = Vec::new();
+    if let Some(w) = plan.input_weight {
+        let n = d.steps * m;
+        let mut step_input = vec![0.0f32; n * width];
+        for (j, dst) in step_input.chunks_exact_mut(width.max(1)).enumerate() {
+            let (t, r) = (j / m, j % m);
+            match plan.embed {
+                Some(e) => {
+                    let raw = e.raw_width();
+                    e.apply(&input[(r * d.steps + t) * raw..][..raw], dst);
+                }
+                None => dst.copy_from_slice(&input[(r * d.steps + t) * width..][..width]),
+            }
+        }
+        let (weight, bias) = w.split_at(width * g4);
+        projected_input = vec![0.0f32; n * g4];
+        for row in projected_input.chunks_exact_mut(g4) {
+            row.copy_from_slice(bias);
+        }
+        gemm(
+            (n, g4, width),
+            &step_input,
+            Read::Plain,
+            weight,
+            Read::Plain,
+            &mut projected_input,
+            true,
+        );
+    }
     for t in 0..d.steps {
         let at = d.input_at(t);
         // The recurrent term (none from the zero state), then the input added in the
@@ -333,40 +364,11 @@ fn forward_chunk(
                 false,
             );
         }
-        if let Some(w) = plan.input_weight {
-            // This step's raw inputs, projected here and added to the recurrent term.
-            match plan.embed {
-                Some(e) => {
-                    let raw = e.raw_width();
-                    for r in 0..m {
-                        e.apply(
-                            &input[(r * d.steps + t) * raw..][..raw],
-                            &mut step_input[r * width..(r + 1) * width],
-                        );
-                    }
-                }
-                None => {
-                    for r in 0..m {
-                        step_input[r * width..(r + 1) * width]
-                            .copy_from_slice(&input[(r * d.steps + t) * width..][..width]);
-                    }
-                }
-            }
-            gemm(
-                (m, g4, width),
-                &step_input,
-                Read::Plain,
-                &w[..width * g4],
-                Read::Plain,
-                &mut gates,
-                t > 0,
-            );
-        }
         for r in 0..m {
-            let src = match plan.input_weight {
-                // The biases, the same for every row.
-                Some(w) => &w[width * g4..],
-                None => &input[(r * d.input_steps() + at) * g4..][..g4],
+            let src = if plan.input_weight.is_some() {
+                &projected_input[(t * m + r) * g4..][..g4]
+            } else {
+                &input[(r * d.input_steps() + at) * g4..][..g4]
             };
             let g = &mut gates[r * g4..(r + 1) * g4];
             activate(g, src, h);
@@ -502,24 +504,195 @@ fn gate_gradients(
 ) {
     let g4 = 4 * h;
     let g = &gates[t * m * g4 + r * g4..][..g4];
-    let (i, f, gg, o) = (&g[..h], &g[h..2 * h], &g[2 * h..3 * h], &g[3 * h..]);
+    let (i, rest) = g.split_at(h);
+    let (f, rest) = rest.split_at(h);
+    let (gg, o) = (&rest[..h], &rest[h..2 * h]);
     let cell = &cells[t * m * h + r * h..][..h];
-    let dg = &mut dgates[r * g4..(r + 1) * g4];
-    for k in 0..h {
-        let dh = grad_h[k] + dh_next[r * h + k];
-        let c_prev = if t > 0 {
-            cells[(t - 1) * m * h + r * h + k]
-        } else {
-            0.0
-        };
-        let tc = tanh(cell[k]);
-        let dcell = dh * o[k] * (1.0 - tc * tc) + dc[r * h + k];
-        dg[k] = dcell * gg[k] * i[k] * (1.0 - i[k]);
-        dg[h + k] = dcell * c_prev * f[k] * (1.0 - f[k]);
-        dg[2 * h + k] = dcell * i[k] * (1.0 - gg[k] * gg[k]);
-        dg[3 * h + k] = dh * tc * o[k] * (1.0 - o[k]);
-        dc[r * h + k] = dcell * f[k];
+    let c_prev = if t > 0 {
+        Some(&cells[(t - 1) * m * h + r * h..][..h])
+    } else {
+        None
+    };
+    let (di, rest) = dgates[r * g4..(r + 1) * g4].split_at_mut(h);
+    let (df, rest) = rest.split_at_mut(h);
+    let (dgg, d_o) = rest.split_at_mut(h);
+    gate_row_gradients(
+        i,
+        f,
+        gg,
+        o,
+        cell,
+        grad_h,
+        &dh_next[r * h..][..h],
+        &mut dc[r * h..][..h],
+        di,
+        dgg,
+        d_o,
+    );
+    // The forget gate's gradient, zero at the first step (no earlier cell).
+    match c_prev {
+        Some(c_prev) => forget_gate_gradient(&dc[r * h..][..h], c_prev, f, df),
+        None => df.fill(0.0),
     }
+}
+
+/// Lanes of the gate loops: sixteen f32, one AVX-512 register.
+const LANES: usize = 16;
+
+/// `LANES` values of `s` from `k0` on, copied into an array: a loop over such arrays
+/// cannot overlap what it writes, so the compiler vectorises it without run-time overlap
+/// checks (with them it fell back to scalar code, the checks being approximate).
+#[inline(always)]
+fn lanes(s: &[f32], k0: usize) -> [f32; LANES] {
+    let mut a = [0.0f32; LANES];
+    a.copy_from_slice(&s[k0..k0 + LANES]);
+    a
+}
+
+/// The gradients of one row's input, cell and output gates (`di`, `dgg`, `d_o`) and of its
+/// cell state (`dc`, the next step's on entry, times f on return) from its activated gates
+/// and cell (`i`, `f`, `gg`, `o`, `cell`) and its hidden state's gradients (from outside,
+/// `grad_h`, and from step t + 1, `dh_next`); [`LANES`] at a time.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn gate_row_gradients(
+    i: &[f32],
+    f: &[f32],
+    gg: &[f32],
+    o: &[f32],
+    cell: &[f32],
+    grad_h: &[f32],
+    dh_next: &[f32],
+    dc: &mut [f32],
+    di: &mut [f32],
+    dgg: &mut [f32],
+    d_o: &mut [f32],
+) {
+    let h = dc.len();
+    let full = h / LANES * LANES;
+    for k0 in (0..full).step_by(LANES) {
+        let (gi, gf, gc, go, c) = (
+            lanes(i, k0),
+            lanes(f, k0),
+            lanes(gg, k0),
+            lanes(o, k0),
+            lanes(cell, k0),
+        );
+        let (from_outside, from_next, dc_in) =
+            (lanes(grad_h, k0), lanes(dh_next, k0), lanes(dc, k0));
+        let mut out = [[0.0f32; LANES]; 4];
+        for l in 0..LANES {
+            let [a, b, c, e] = gate_element(
+                [gi[l], gf[l], gc[l], go[l], c[l]],
+                from_outside[l] + from_next[l],
+                dc_in[l],
+            );
+            (out[0][l], out[1][l], out[2][l], out[3][l]) = (a, b, c, e);
+        }
+        di[k0..k0 + LANES].copy_from_slice(&out[0]);
+        dgg[k0..k0 + LANES].copy_from_slice(&out[1]);
+        d_o[k0..k0 + LANES].copy_from_slice(&out[2]);
+        dc[k0..k0 + LANES].copy_from_slice(&out[3]);
+    }
+    for k in full..h {
+        [di[k], dgg[k], d_o[k], dc[k]] = gate_element(
+            [i[k], f[k], gg[k], o[k], cell[k]],
+            grad_h[k] + dh_next[k],
+            dc[k],
+        );
+    }
+}
+
+/// [`gate_row_gradients`] of one element: `[di, dg, do, dcell f]` from the activated gates and
+/// the cell `[i, f, g, o, c]`, the hidden state's gradient `dh` and the next step's cell
+/// gradient `dc`. (A function, not a closure: closures are not compiled for the processor's
+/// instructions.)
+#[inline(always)]
+fn gate_element([i, f, g, o, c]: [f32; 5], dh: f32, dc: f32) -> [f32; 4] {
+    let tc = tanh(c);
+    let dcell = dh * o * (1.0 - tc * tc) + dc;
+    [
+        dcell * g * i * (1.0 - i),
+        dcell * i * (1.0 - g * g),
+        dh * tc * o * (1.0 - o),
+        dcell * f,
+    ]
+}
+
+/// The forget gate's gradient `df` = dcell c_prev f (1 - f), from `dc_f` = dcell f.
+#[inline(always)]
+fn forget_gate_gradient(dc_f: &[f32], c_prev: &[f32], f: &[f32], df: &mut [f32]) {
+    let h = df.len();
+    let (dc_f, c_prev, f) = (&dc_f[..h], &c_prev[..h], &f[..h]);
+    for k in 0..h {
+        df[k] = dc_f[k] * c_prev[k] * (1.0 - f[k]);
+    }
+}
+
+/// The gradients of every step's pre-activation gates of a chunk, (steps, rows, 4 hidden),
+/// back through time from the trace `(gates, cells)` and the gradient `grad_h(r, t)` of each
+/// hidden state from outside the recurrence: the serial part of the backward pass, one small
+/// gemm per step. The weight and input gradients then come from these in a few large gemms.
+#[inline(always)]
+fn gate_gradients_through_time<'g>(
+    d: Dims,
+    trace: (&[f32], &[f32]),
+    weight_t: &[f32],
+    grad_h: impl Fn(usize, usize) -> &'g [f32],
+) -> Vec<f32> {
+    let (m, h) = (d.rows, d.hidden);
+    let g4 = 4 * h;
+    let mut dh_next = vec![0.0f32; m * h];
+    let mut dc = vec![0.0f32; m * h];
+    let mut dgates = vec![0.0f32; d.steps * m * g4];
+    for t in (0..d.steps).rev() {
+        let step = &mut dgates[t * m * g4..(t + 1) * m * g4];
+        for r in 0..m {
+            gate_gradients(trace, (m, h), t, r, grad_h(r, t), &dh_next, &mut dc, step);
+        }
+        if t > 0 {
+            // dh_{t-1} = dgates_t W^T.
+            gemm(
+                (m, h, g4),
+                step,
+                Read::Plain,
+                weight_t,
+                Read::Transposed,
+                &mut dh_next,
+                false,
+            );
+        }
+    }
+    dgates
+}
+
+/// Adds the recurrent weight's gradient, the sum over steps t >= 1 of h_{t-1}^T dgates_t,
+/// into `grad_weight` (hidden, 4 hidden) as one gemm over every step and row; `hidden` is
+/// the chunk's every hidden state (rows, steps, hidden), `dgates` as
+/// [`gate_gradients_through_time`] gives them.
+#[inline(always)]
+fn add_recurrent_weight_gradient(d: Dims, hidden: &[f32], dgates: &[f32], grad_weight: &mut [f32]) {
+    let (m, h) = (d.rows, d.hidden);
+    let g4 = 4 * h;
+    if d.steps < 2 {
+        return;
+    }
+    // The hidden states in the gates' (step, row) order, each beside the next step's gates.
+    let mut h_prev = vec![0.0f32; (d.steps - 1) * m * h];
+    for (t, step) in h_prev.chunks_exact_mut(m * h).enumerate() {
+        for (r, dst) in step.chunks_exact_mut(h).enumerate() {
+            dst.copy_from_slice(&hidden[(r * d.steps + t) * h..][..h]);
+        }
+    }
+    gemm(
+        (h, g4, (d.steps - 1) * m),
+        &h_prev,
+        Read::Transposed,
+        &dgates[m * g4..],
+        Read::Plain,
+        grad_weight,
+        true,
+    );
 }
 
 /// Backward pass of one chunk of rows: from the gradient of every hidden state, the
@@ -560,57 +733,23 @@ fn backward_chunk(
             (&own_out[..], &own_gates[..], &own_cells[..])
         }
     };
-    let mut dh_next = vec![0.0f32; m * h];
-    let mut dc = vec![0.0f32; m * h];
-    let mut dgates = vec![0.0f32; m * g4];
-    let mut h_prev = vec![0.0f32; m * h];
-    for t in (0..d.steps).rev() {
-        for r in 0..m {
-            let grad_h = &grad_out[(r * d.steps + t) * h..][..h];
-            gate_gradients(
-                (trace_gates, trace_cells),
-                (m, h),
-                t,
-                r,
-                grad_h,
-                &dh_next,
-                &mut dc,
-                &mut dgates,
-            );
-            let dg = &dgates[r * g4..(r + 1) * g4];
-            let at = d.input_at(t);
+    let dgates = gate_gradients_through_time(d, (trace_gates, trace_cells), weight_t, |r, t| {
+        &grad_out[(r * d.steps + t) * h..][..h]
+    });
+    // The projected input's gradient: each step's gates', summed over the steps when the
+    // input is the same at every step.
+    for (t, step) in dgates.chunks_exact(m * g4).enumerate() {
+        let at = d.input_at(t);
+        for (r, dg) in step.chunks_exact(g4).enumerate() {
             let dst = &mut grad_input[(r * d.input_steps() + at) * g4..][..g4];
             if d.constant {
-                dst.iter_mut().zip(dg.iter()).for_each(|(a, b)| *a += b);
+                dst.iter_mut().zip(dg).for_each(|(a, b)| *a += b);
             } else {
                 dst.copy_from_slice(dg);
             }
         }
-        if t > 0 {
-            for r in 0..m {
-                h_prev[r * h..(r + 1) * h].copy_from_slice(&out[(r * d.steps + t - 1) * h..][..h]);
-            }
-            // dW += h_{t-1}^T dgates; dh_{t-1} = dgates W^T.
-            gemm(
-                (h, g4, m),
-                &h_prev,
-                Read::Transposed,
-                &dgates,
-                Read::Plain,
-                grad_weight,
-                true,
-            );
-            gemm(
-                (m, h, g4),
-                &dgates,
-                Read::Plain,
-                weight_t,
-                Read::Transposed,
-                &mut dh_next,
-                false,
-            );
-        }
     }
+    add_recurrent_weight_gradient(d, out, &dgates, grad_weight);
 }
 
 /// The input-side weights of [`RecurrenceLast`]: the input weight with its bias row (width +
@@ -625,9 +764,9 @@ struct LastWeights<'a> {
 /// state `grad_last` (rows, hidden), the gradients of the raw input (rows, steps, raw width)
 /// and, added into `grads`, of the recurrent weight (hidden, 4 hidden), of the input weight
 /// with its bias row (width + 1, 4 hidden) and of the embedding's weight with its bias row
-/// (raw width + 1, width), packed after it. The forward pass is run again to trace the
-/// chunk; the embedded and projected input and the gradients of the earlier hidden states
-/// never leave it.
+/// (raw width + 1, width), packed after it. From the forward pass's trace when it kept one
+/// (`saved`), else the forward pass is run again to trace the chunk; the embedded and
+/// projected input and the gradients of the earlier hidden states never leave it.
 #[inline(always)]
 fn backward_last_chunk(
     d: Dims,
@@ -651,8 +790,6 @@ fn backward_last_chunk(
     let g4 = 4 * h;
     let width = input_weight.len() / g4 - 1;
     let raw = embed.map_or(width, |e| e.raw_width());
-    let mut pre = vec![0.0f32; m * width];
-    let mut embed_grad = vec![0.0f32; width];
     let (mut own_out, mut own_gates, mut own_cells);
     let (out, trace_gates, trace_cells) = match saved {
         Some(s) => (s.hidden, s.gates, s.cells),
@@ -674,113 +811,82 @@ fn backward_last_chunk(
         }
     };
     let zero = vec![0.0f32; h];
-    let mut dh_next = vec![0.0f32; m * h];
-    let mut dc = vec![0.0f32; m * h];
-    let mut dgates = vec![0.0f32; m * g4];
-    let mut h_prev = vec![0.0f32; m * h];
-    let mut step_input = vec![0.0f32; m * width];
-    let mut grad_step = vec![0.0f32; m * width];
-    let (grad_projection, grad_embed) = grad_packed.split_at_mut((width + 1) * g4);
-    let (grad_iw, grad_bias) = grad_projection.split_at_mut(width * g4);
-    for t in (0..d.steps).rev() {
-        for r in 0..m {
-            let grad_h = if t + 1 == d.steps {
-                &grad_last[r * h..(r + 1) * h]
-            } else {
-                &zero
-            };
-            gate_gradients(
-                (trace_gates, trace_cells),
-                (m, h),
-                t,
-                r,
-                grad_h,
-                &dh_next,
-                &mut dc,
-                &mut dgates,
-            );
-            let dg = &dgates[r * g4..(r + 1) * g4];
-            grad_bias.iter_mut().zip(dg).for_each(|(a, b)| *a += b);
-            let x = &input[(r * d.steps + t) * raw..][..raw];
-            let dst = &mut step_input[r * width..(r + 1) * width];
-            match embed {
-                Some(e) => {
-                    let p = &mut pre[r * width..(r + 1) * width];
-                    e.pre_activation(x, p);
-                    dst.iter_mut()
-                        .zip(p.iter())
-                        .for_each(|(o, y)| *o = e.leaky(*y));
-                }
-                None => dst.copy_from_slice(x),
-            }
+    let dgates = gate_gradients_through_time(d, (trace_gates, trace_cells), weight_t, |r, t| {
+        if t + 1 == d.steps {
+            &grad_last[r * h..(r + 1) * h]
+        } else {
+            &zero
         }
-        // dW_ih += x_t^T dgates; dx_t = dgates W_ih^T.
-        gemm(
-            (width, g4, m),
-            &step_input,
-            Read::Transposed,
-            &dgates,
-            Read::Plain,
-            grad_iw,
-            true,
-        );
-        gemm(
-            (m, width, g4),
-            &dgates,
-            Read::Plain,
-            &input_weight[..width * g4],
-            Read::Transposed,
-            &mut grad_step,
-            false,
-        );
-        for r in 0..m {
-            let g = &grad_step[r * width..(r + 1) * width];
-            let dst = &mut grad_input[(r * d.steps + t) * raw..][..raw];
-            let Some(e) = embed else {
-                dst.copy_from_slice(g);
-                continue;
-            };
-            // Through the leaky ReLU and the embedding's linear layer.
-            let x = &input[(r * d.steps + t) * raw..][..raw];
-            let dp = &mut embed_grad[..width];
-            for ((v, g), y) in dp.iter_mut().zip(g).zip(&pre[r * width..(r + 1) * width]) {
-                *v = g * e.leaky_slope_at(*y);
+    });
+    // Every step's input as the projection saw it (embedded, if there is an embedding) and
+    // the embedding's pre-activations, in the gates' (step, row) order.
+    let n = d.steps * m;
+    let mut step_input = vec![0.0f32; n * width];
+    let mut pre = vec![0.0f32; if embed.is_some() { n * width } else { 0 }];
+    for (j, dst) in step_input.chunks_exact_mut(width.max(1)).enumerate() {
+        let (t, r) = (j / m, j % m);
+        let x = &input[(r * d.steps + t) * raw..][..raw];
+        match embed {
+            Some(e) => {
+                let p = &mut pre[j * width..(j + 1) * width];
+                e.pre_activation(x, p);
+                dst.iter_mut()
+                    .zip(p.iter())
+                    .for_each(|(o, y)| *o = e.leaky(*y));
             }
-            let (grad_ew, grad_eb) = grad_embed.split_at_mut(raw * width);
-            grad_eb.iter_mut().zip(dp.iter()).for_each(|(a, v)| *a += v);
-            for (k, (&xk, out)) in x.iter().zip(dst.iter_mut()).enumerate() {
-                let row = &mut grad_ew[k * width..(k + 1) * width];
-                row.iter_mut()
-                    .zip(dp.iter())
-                    .for_each(|(a, v)| *a += xk * v);
-                let w = &e.weight[k * width..(k + 1) * width];
-                *out = w.iter().zip(dp.iter()).map(|(w, v)| w * v).sum();
-            }
-        }
-        if t > 0 {
-            for r in 0..m {
-                h_prev[r * h..(r + 1) * h].copy_from_slice(&out[(r * d.steps + t - 1) * h..][..h]);
-            }
-            gemm(
-                (h, g4, m),
-                &h_prev,
-                Read::Transposed,
-                &dgates,
-                Read::Plain,
-                grad_weight,
-                true,
-            );
-            gemm(
-                (m, h, g4),
-                &dgates,
-                Read::Plain,
-                weight_t,
-                Read::Transposed,
-                &mut dh_next,
-                false,
-            );
+            None => dst.copy_from_slice(x),
         }
     }
+    let (grad_projection, grad_embed) = grad_packed.split_at_mut((width + 1) * g4);
+    let (grad_iw, grad_bias) = grad_projection.split_at_mut(width * g4);
+    for dg in dgates.chunks_exact(g4) {
+        grad_bias.iter_mut().zip(dg).for_each(|(a, b)| *a += b);
+    }
+    // dW_ih += x^T dgates and dx = dgates W_ih^T, over every step at once.
+    gemm(
+        (width, g4, n),
+        &step_input,
+        Read::Transposed,
+        &dgates,
+        Read::Plain,
+        grad_iw,
+        true,
+    );
+    let mut grad_step = vec![0.0f32; n * width];
+    gemm(
+        (n, width, g4),
+        &dgates,
+        Read::Plain,
+        &input_weight[..width * g4],
+        Read::Transposed,
+        &mut grad_step,
+        false,
+    );
+    let mut dp = vec![0.0f32; width];
+    for (j, g) in grad_step.chunks_exact(width.max(1)).enumerate() {
+        let (t, r) = (j / m, j % m);
+        let dst = &mut grad_input[(r * d.steps + t) * raw..][..raw];
+        let Some(e) = embed else {
+            dst.copy_from_slice(g);
+            continue;
+        };
+        // Through the leaky ReLU and the embedding's linear layer.
+        let x = &input[(r * d.steps + t) * raw..][..raw];
+        for ((v, g), y) in dp.iter_mut().zip(g).zip(&pre[j * width..(j + 1) * width]) {
+            *v = g * e.leaky_slope_at(*y);
+        }
+        let (grad_ew, grad_eb) = grad_embed.split_at_mut(raw * width);
+        grad_eb.iter_mut().zip(dp.iter()).for_each(|(a, v)| *a += v);
+        for (k, (&xk, out)) in x.iter().zip(dst.iter_mut()).enumerate() {
+            let row = &mut grad_ew[k * width..(k + 1) * width];
+            row.iter_mut()
+                .zip(dp.iter())
+                .for_each(|(a, v)| *a += xk * v);
+            let w = &e.weight[k * width..(k + 1) * width];
+            *out = w.iter().zip(dp.iter()).map(|(w, v)| w * v).sum();
+        }
+    }
+    add_recurrent_weight_gradient(d, out, &dgates, grad_weight);
 }
 
 /// Where the backward pass of [`RecurrenceLast`] writes the gradients of a block: the raw
@@ -1002,7 +1108,7 @@ impl CustomOp3 for RecurrenceOutput {
 /// embedded or projected input nor the earlier hidden states are ever written out.
 #[derive(Debug, Default)]
 pub struct RecurrenceLast {
-    /// An input embedding (linear + leaky ReLU) applied first, step by step: the raw input is
+    /// An input embedding (linear + leaky ReLU) applied first: the raw input is
     /// then (rows, steps, raw width) and the input weight's width is the embedding's.
     pub embed: Option<EmbedShape>,
     /// For training: the forward pass keeps its trace and every hidden state for the
