@@ -43,11 +43,14 @@ pub fn keep_freed_pages() {
     });
 }
 
-/// Fixes the worker count candle reads before every matrix product. Unless
-/// `RAYON_NUM_THREADS` is set, candle asks the operating system for the processor count at
-/// each product (reading /proc and sysfs: a few percent of a training step); this sets the
-/// variable once to the count candle would find (the physical cores), which rayon's global
-/// pool then uses as well (instead of every logical processor).
+/// Fixes the worker counts candle reads. Unless `RAYON_NUM_THREADS` is set, candle asks the
+/// operating system for the processor count at each matrix product (reading /proc and
+/// sysfs: a few percent of a training step); this sets the variable once to the count candle
+/// would find (the physical cores), which rayon's global pool then uses as well (instead of
+/// every logical processor). Unless `CANDLE_NUM_THREADS` is set, it also sets that to 1:
+/// candle then runs its large element-wise operations on the calling thread instead of in
+/// its own pool of spinning workers, which competed for the cores with rayon's workers (the
+/// fused recurrences and gemm): 20 to 30 % of a training step on two cores.
 ///
 /// # Safety
 /// Changes the process environment: call it before any other thread exists (at the start
@@ -57,5 +60,9 @@ pub unsafe fn pin_thread_count() {
         let threads = candle_core::utils::get_num_threads();
         // SAFETY: the caller guarantees that no other thread runs yet.
         unsafe { std::env::set_var("RAYON_NUM_THREADS", threads.to_string()) };
+    }
+    if std::env::var_os("CANDLE_NUM_THREADS").is_none() {
+        // SAFETY: as above.
+        unsafe { std::env::set_var("CANDLE_NUM_THREADS", "1") };
     }
 }

@@ -10,6 +10,7 @@ mod physics;
 mod pooling;
 mod predictor;
 mod recurrence;
+mod scratch;
 mod train;
 
 #[cfg(test)]

@@ -10,6 +10,8 @@ use std::sync::Mutex;
 
 use candle_core::{CpuStorage, CustomOp2, CustomOp3, Layout, Result, Shape, Tensor};
 
+use super::scratch;
+
 /// Rows below which one thread runs the whole recurrence.
 const ROWS_PER_THREAD: usize = 64;
 
@@ -286,6 +288,14 @@ struct KeptTrace {
     hidden: Vec<f32>,
 }
 
+impl Drop for KeptTrace {
+    fn drop(&mut self) {
+        for buffer in [&mut self.gates, &mut self.cells, &mut self.hidden] {
+            scratch::give(std::mem::take(buffer));
+        }
+    }
+}
+
 /// Takes what a training forward pass kept out of `kept` (nothing kept: empty).
 fn take_kept(kept: &Option<Mutex<KeptTrace>>) -> Result<KeptTrace> {
     match kept {
@@ -313,7 +323,12 @@ fn forward_chunk(
     let output = plan.output;
     let outputs = output.map_or(0, |w| w.len() / (h + 1));
     let width = plan.input_weight.map_or(0, |w| w.len() / g4 - 1);
-    let mut gates = vec![0.0f32; m * g4];
+    // With a trace, each step's gates are computed in their place in it.
+    let mut own_gates = if trace.is_some() {
+        Vec::new()
+    } else {
+        vec![0.0f32; m * g4]
+    };
     let mut cell = vec![0.0f32; m * h];
     let mut hidden = vec![0.0f32; m * h];
     let mut projected = vec![0.0f32; m * outputs];
@@ -323,7 +338,7 @@ fn forward_chunk(
     let mut projected_input = Vec::new();
     if let Some(w) = plan.input_weight {
         let n = d.steps * m;
-        let mut step_input = vec![0.0f32; n * width];
+        let mut step_input = scratch::take(n * width);
         for (j, dst) in step_input.chunks_exact_mut(width.max(1)).enumerate() {
             let (t, r) = (j / m, j % m);
             match plan.embed {
@@ -335,7 +350,7 @@ fn forward_chunk(
             }
         }
         let (weight, bias) = w.split_at(width * g4);
-        projected_input = vec![0.0f32; n * g4];
+        projected_input = scratch::take(n * g4);
         for row in projected_input.chunks_exact_mut(g4) {
             row.copy_from_slice(bias);
         }
@@ -348,9 +363,14 @@ fn forward_chunk(
             &mut projected_input,
             true,
         );
+        scratch::give(step_input);
     }
     for t in 0..d.steps {
         let at = d.input_at(t);
+        let gates: &mut [f32] = match trace.as_mut() {
+            Some(trace) => &mut trace.gates[t * m * g4..(t + 1) * m * g4],
+            None => &mut own_gates,
+        };
         // The recurrent term (none from the zero state), then the input added in the
         // activation pass.
         if t > 0 {
@@ -360,9 +380,11 @@ fn forward_chunk(
                 Read::Plain,
                 weight_t,
                 Read::Plain,
-                &mut gates,
+                gates,
                 false,
             );
+        } else {
+            gates.fill(0.0);
         }
         for r in 0..m {
             let src = if plan.input_weight.is_some() {
@@ -405,10 +427,10 @@ fn forward_chunk(
             }
         }
         if let Some(trace) = trace.as_mut() {
-            trace.gates[t * m * g4..(t + 1) * m * g4].copy_from_slice(&gates);
             trace.cells[t * m * h..(t + 1) * m * h].copy_from_slice(&cell);
         }
     }
+    scratch::give(projected_input);
 }
 
 /// The chunks of a block of `rows` rows.
@@ -644,7 +666,8 @@ fn gate_gradients_through_time<'g>(
     let g4 = 4 * h;
     let mut dh_next = vec![0.0f32; m * h];
     let mut dc = vec![0.0f32; m * h];
-    let mut dgates = vec![0.0f32; d.steps * m * g4];
+    // Every element written below (the forget gate's at the first step too).
+    let mut dgates = scratch::take(d.steps * m * g4);
     for t in (0..d.steps).rev() {
         let step = &mut dgates[t * m * g4..(t + 1) * m * g4];
         for r in 0..m {
@@ -678,7 +701,7 @@ fn add_recurrent_weight_gradient(d: Dims, hidden: &[f32], dgates: &[f32], grad_w
         return;
     }
     // The hidden states in the gates' (step, row) order, each beside the next step's gates.
-    let mut h_prev = vec![0.0f32; (d.steps - 1) * m * h];
+    let mut h_prev = scratch::take((d.steps - 1) * m * h);
     for (t, step) in h_prev.chunks_exact_mut(m * h).enumerate() {
         for (r, dst) in step.chunks_exact_mut(h).enumerate() {
             dst.copy_from_slice(&hidden[(r * d.steps + t) * h..][..h]);
@@ -693,6 +716,7 @@ fn add_recurrent_weight_gradient(d: Dims, hidden: &[f32], dgates: &[f32], grad_w
         grad_weight,
         true,
     );
+    scratch::give(h_prev);
 }
 
 /// Backward pass of one chunk of rows: from the gradient of every hidden state, the
@@ -750,6 +774,7 @@ fn backward_chunk(
         }
     }
     add_recurrent_weight_gradient(d, out, &dgates, grad_weight);
+    scratch::give(dgates);
 }
 
 /// The input-side weights of [`RecurrenceLast`]: the input weight with its bias row (width +
@@ -821,8 +846,8 @@ fn backward_last_chunk(
     // Every step's input as the projection saw it (embedded, if there is an embedding) and
     // the embedding's pre-activations, in the gates' (step, row) order.
     let n = d.steps * m;
-    let mut step_input = vec![0.0f32; n * width];
-    let mut pre = vec![0.0f32; if embed.is_some() { n * width } else { 0 }];
+    let mut step_input = scratch::take(n * width);
+    let mut pre = scratch::take(if embed.is_some() { n * width } else { 0 });
     for (j, dst) in step_input.chunks_exact_mut(width.max(1)).enumerate() {
         let (t, r) = (j / m, j % m);
         let x = &input[(r * d.steps + t) * raw..][..raw];
@@ -852,7 +877,7 @@ fn backward_last_chunk(
         grad_iw,
         true,
     );
-    let mut grad_step = vec![0.0f32; n * width];
+    let mut grad_step = scratch::take(n * width);
     gemm(
         (n, width, g4),
         &dgates,
@@ -886,7 +911,11 @@ fn backward_last_chunk(
             *out = w.iter().zip(dp.iter()).map(|(w, v)| w * v).sum();
         }
     }
+    for buffer in [step_input, pre, grad_step] {
+        scratch::give(buffer);
+    }
     add_recurrent_weight_gradient(d, out, &dgates, grad_weight);
+    scratch::give(dgates);
 }
 
 /// Where the backward pass of [`RecurrenceLast`] writes the gradients of a block: the raw
@@ -1006,10 +1035,11 @@ fn run_forward(
     kept: Option<&mut KeptTrace>,
 ) -> Vec<f32> {
     let (input_row, out_row) = (d.input_row(plan), d.out_row(plan));
-    let mut out = vec![0.0f32; d.rows * out_row];
+    // Every element of the result and of the trace is written below.
+    let mut out = scratch::take(d.rows * out_row);
     let mut trace = kept.map(|k| {
-        k.gates = vec![0.0f32; d.rows * d.steps * 4 * d.hidden];
-        k.cells = vec![0.0f32; d.rows * d.steps * d.hidden];
+        k.gates = scratch::take(d.rows * d.steps * 4 * d.hidden);
+        k.cells = scratch::take(d.rows * d.steps * d.hidden);
         Trace {
             gates: &mut k.gates,
             cells: &mut k.cells,
