@@ -39,7 +39,12 @@ impl NormReluMax {
     fn check(&self, x: &Layout, weight: &Layout, bias: &Layout) -> Result<(usize, usize)> {
         let (n, c) = x.shape().dims2()?;
         let total: usize = self.counts.iter().sum();
-        if total != n || n < 2 || weight.shape().dims1()? != c || bias.shape().dims1()? != c {
+        if total != n
+            || n < 2
+            || n >= NO_ROW as usize
+            || weight.shape().dims1()? != c
+            || bias.shape().dims1()? != c
+        {
             candle_core::bail!(
                 "pooling: features {:?} with normalisation {:?} / {:?} for neighbour counts summing to {total} (at least 2 rows)",
                 x.shape(),
@@ -60,28 +65,42 @@ impl NormReluMax {
     /// passes it), with the batch's statistics.
     fn winners(&self, x: &[f32], (n, c): (usize, usize), weight: &[f32], bias: &[f32]) -> Winners {
         let (mean, scale) = statistics(x, (n, c), self.eps);
-        let mut best: Vec<Option<(f32, usize)>> = vec![None; self.counts.len() * c];
+        let egos = self.counts.len();
+        let (mut value, mut row_of) = (vec![0.0f32; egos * c], vec![NO_ROW; egos * c]);
         let mut row = 0;
         for (b, &count) in self.counts.iter().enumerate() {
-            let best = &mut best[b * c..(b + 1) * c];
+            let value = &mut value[b * c..(b + 1) * c];
+            let row_of = &mut row_of[b * c..(b + 1) * c];
             for i in row..row + count {
-                for j in 0..c {
-                    let y = Self::affine(x[i * c + j], mean[j], scale[j], weight[j], bias[j]);
-                    if y > best[j].map_or(0.0, |(v, _)| v) {
-                        best[j] = Some((y, i));
-                    }
+                let features = &x[i * c..(i + 1) * c];
+                // Branch-free, so that the loop vectorises.
+                for (j, (v, r)) in value.iter_mut().zip(row_of.iter_mut()).enumerate() {
+                    let y = Self::affine(features[j], mean[j], scale[j], weight[j], bias[j]);
+                    let wins = y > *v;
+                    *v = if wins { y } else { *v };
+                    *r = if wins { i as u32 } else { *r };
                 }
             }
             row += count;
         }
-        Winners { best, mean, scale }
+        Winners {
+            value,
+            row_of,
+            mean,
+            scale,
+        }
     }
 }
 
+/// The row of [`Winners`] where no neighbour's feature is positive.
+const NO_ROW: u32 = u32::MAX;
+
 /// What the forward pass finds, for the backward pass to reuse.
 struct Winners {
-    /// (B, C): (value, row) of the max where it is positive; `None` where ReLU gives 0.
-    best: Vec<Option<(f32, usize)>>,
+    /// (B, C): the max where it is positive, else 0 (the ReLU's output).
+    value: Vec<f32>,
+    /// (B, C): the row of that max; [`NO_ROW`] where the ReLU gives 0.
+    row_of: Vec<u32>,
     /// (C) the batch's means.
     mean: Vec<f32>,
     /// (C) the batch's sqrt(var + eps).
@@ -116,8 +135,7 @@ impl CustomOp3 for NormReluMax {
         let x = contiguous(s1, l1, "the features")?;
         let weight = contiguous(s2, l2, "the weight")?;
         let bias = contiguous(s3, l3, "the bias")?;
-        let best = self.winners(x, (n, c), weight, bias).best;
-        let pooled = best.iter().map(|b| b.map_or(0.0, |(v, _)| v)).collect();
+        let pooled = self.winners(x, (n, c), weight, bias).value;
         Ok((CpuStorage::F32(pooled), Shape::from((self.counts.len(), c))))
     }
 
@@ -140,11 +158,16 @@ impl CustomOp3 for NormReluMax {
             values(bias)?,
             values(grad_res)?,
         );
-        let Winners { best, mean, scale } = self.winners(&xs, (n, c), &w, &b);
+        let Winners {
+            row_of,
+            mean,
+            scale,
+            ..
+        } = self.winners(&xs, (n, c), &w, &b);
         let mut dy = vec![0.0f32; n * c];
-        for (k, winner) in best.iter().enumerate() {
-            if let Some((_, i)) = winner {
-                dy[i * c + k % c] += g[k];
+        for (k, &i) in row_of.iter().enumerate() {
+            if i != NO_ROW {
+                dy[i as usize * c + k % c] += g[k];
             }
         }
         let (mut dweight, mut dbias) = (vec![0.0f32; c], vec![0.0f32; c]);
