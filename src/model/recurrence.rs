@@ -887,12 +887,19 @@ fn backward_last_chunk(
         &mut grad_step,
         false,
     );
+    // The raw input's gradient only where it is asked for (`grad_input` not empty).
+    let wants_input = !grad_input.is_empty();
     let mut dp = vec![0.0f32; width];
+    let mut unused = [0.0f32; 0];
     for (j, g) in grad_step.chunks_exact(width.max(1)).enumerate() {
         let (t, r) = (j / m, j % m);
-        let dst = &mut grad_input[(r * d.steps + t) * raw..][..raw];
+        let dst = if wants_input {
+            &mut grad_input[(r * d.steps + t) * raw..][..raw]
+        } else {
+            &mut unused[..]
+        };
         let Some(e) = embed else {
-            dst.copy_from_slice(g);
+            dst.copy_from_slice(&g[..dst.len()]);
             continue;
         };
         // Through the leaky ReLU and the embedding's linear layer.
@@ -902,11 +909,13 @@ fn backward_last_chunk(
         }
         let (grad_ew, grad_eb) = grad_embed.split_at_mut(raw * width);
         grad_eb.iter_mut().zip(dp.iter()).for_each(|(a, v)| *a += v);
-        for (k, (&xk, out)) in x.iter().zip(dst.iter_mut()).enumerate() {
+        for (k, &xk) in x.iter().enumerate() {
             let row = &mut grad_ew[k * width..(k + 1) * width];
             row.iter_mut()
                 .zip(dp.iter())
                 .for_each(|(a, v)| *a += xk * v);
+        }
+        for (k, out) in dst.iter_mut().enumerate() {
             let w = &e.weight[k * width..(k + 1) * width];
             *out = w.iter().zip(dp.iter()).map(|(w, v)| w * v).sum();
         }
@@ -958,6 +967,8 @@ fn backward_last_block_generic(
     let width = weights.input_weight.len() / (4 * d.hidden) - 1;
     let h = d.hidden;
     let row = d.steps * weights.embed.map_or(width, |e| e.raw_width());
+    // No raw input gradient asked for: every chunk gets an empty one.
+    let row_dx = if grad_input.is_empty() { 0 } else { row };
     for c in chunks(d.rows) {
         let chunk = Dims { rows: c.len(), ..d };
         backward_last_chunk(
@@ -967,7 +978,7 @@ fn backward_last_block_generic(
             weights,
             &grad_last[c.start * h..c.end * h],
             LastGrads {
-                input: &mut grad_input[c.start * row..c.end * row],
+                input: &mut grad_input[c.start * row_dx..c.end * row_dx],
                 weight: grad_weight,
                 input_weight: grad_input_weight,
             },
@@ -1296,16 +1307,19 @@ impl CustomOp3 for RecurrenceLast {
             cells: &kept.cells,
             hidden: &kept.hidden,
         });
-        let mut dx = vec![0.0f32; x.len()];
+        // The input's gradient only if the graph tracks it (the encoder's input is data).
+        let wants_input = input.track_op();
+        let mut dx = vec![0.0f32; if wants_input { x.len() } else { 0 }];
         let parts = blocks(rows);
         let mut dws: Vec<(Vec<f32>, Vec<f32>)> =
             vec![(vec![0.0f32; hidden * g4], vec![0.0f32; iw.len()]); parts.len()];
         if steps > 0 {
             let row = steps * raw;
+            let row_dx = if wants_input { row } else { 0 };
             rayon::scope(|scope| {
                 let mut rest = dx.as_mut_slice();
                 for (part, (dw, diw)) in parts.iter().zip(dws.iter_mut()) {
-                    let (mine, tail) = rest.split_at_mut(part.len() * row);
+                    let (mine, tail) = rest.split_at_mut(part.len() * row_dx);
                     rest = tail;
                     let block = Dims {
                         rows: part.len(),
@@ -1331,8 +1345,13 @@ impl CustomOp3 for RecurrenceLast {
             dw.iter_mut().zip(a).for_each(|(s, v)| *s += v);
             diw.iter_mut().zip(b).for_each(|(s, v)| *s += v);
         }
+        let dx = if wants_input {
+            Some(Tensor::from_vec(dx, input.shape(), input.device())?)
+        } else {
+            None
+        };
         Ok((
-            Some(Tensor::from_vec(dx, input.shape(), input.device())?),
+            dx,
             Some(Tensor::from_vec(dw, weight.shape(), weight.device())?),
             Some(Tensor::from_vec(
                 diw,

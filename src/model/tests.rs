@@ -354,6 +354,24 @@ fn the_fused_embedding_projection_and_recurrence_match_the_layers_apart() {
         // A second backward pass finds the kept trace taken and runs the forward pass again:
         // the same gradients.
         let grads_again = fused_loss.backward().unwrap();
+        // With the input as data (not tracked), no input gradient and the same weights'.
+        let data = x.as_tensor().detach();
+        let grads_data = loss(
+            layer
+                .last_hidden_embedded(&data, &embed, 0.1, true)
+                .unwrap(),
+        )
+        .backward()
+        .unwrap();
+        assert!(grads_data.get(&data).is_none());
+        for (name, var) in vars.data().lock().unwrap().iter() {
+            let t = var.as_tensor();
+            let diff = max_abs_diff(grads_fused.get(t).unwrap(), grads_data.get(t).unwrap());
+            assert!(
+                diff < 1e-6,
+                "with the input as data, {name} differs by {diff}"
+            );
+        }
         let mut tensors: Vec<(String, candle_core::Tensor)> =
             vec![("input".into(), x.as_tensor().clone())];
         for (name, var) in vars.data().lock().unwrap().iter() {
