@@ -1,8 +1,12 @@
 //! The LSTM recurrence of a whole sequence as one candle operation with its own backward
 //! pass: one gemm per step for the recurrent term, the gate nonlinearities in loops the
-//! compiler vectorises, rows split over candle's thread pool (the rows of an LSTM are independent), and
-//! no tensor per step. The input projection is computed outside (one matmul for all steps,
-//! or once when the input is the same at every step, as in the decoder).
+//! compiler vectorises, rows split over candle's thread pool (the rows of an LSTM are
+//! independent) and run in chunks that stay in cache, and no tensor per step. The input
+//! projection is computed outside (one matmul for all steps, or once when the input is the
+//! same at every step, as in the decoder) or, fused with the recurrence, once per chunk for
+//! all its steps. The backward pass runs back through time with one small gemm per step,
+//! then gets the weight and input gradients from every step's gate gradients in a few large
+//! gemms. Large buffers come from [`scratch`], reused from step to step.
 //!
 //! Gates are laid out as PyTorch's: i, f, g, o, each `hidden` wide.
 
