@@ -1040,6 +1040,15 @@ fn blocks(rows: usize) -> Vec<std::ops::Range<usize>> {
         .collect()
 }
 
+/// Where the result of [`run_forward`] goes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum ResultFor {
+    /// A tensor (its buffer leaves for good).
+    Tensor,
+    /// The kept trace (its buffer goes back to [`scratch`] with the trace).
+    Trace,
+}
+
 /// Runs the forward pass of every row, blocks of rows on the thread pool, keeping the trace
 /// in `kept` if there is one (sized here).
 fn run_forward(
@@ -1048,10 +1057,14 @@ fn run_forward(
     weight: &[f32],
     plan: Plan,
     kept: Option<&mut KeptTrace>,
+    result: ResultFor,
 ) -> Vec<f32> {
     let (input_row, out_row) = (d.input_row(plan), d.out_row(plan));
     // Every element of the result and of the trace is written below.
-    let mut out = scratch::take(d.rows * out_row);
+    let mut out = match result {
+        ResultFor::Trace => scratch::take(d.rows * out_row),
+        ResultFor::Tensor => vec![0.0f32; d.rows * out_row],
+    };
     let mut trace = kept.map(|k| {
         k.gates = scratch::take(d.rows * d.steps * 4 * d.hidden);
         k.cells = scratch::take(d.rows * d.steps * d.hidden);
@@ -1136,7 +1149,7 @@ impl CustomOp3 for RecurrenceOutput {
             output: Some(output),
             ..Plan::default()
         };
-        let out = run_forward(d, input, weight, plan, None);
+        let out = run_forward(d, input, weight, plan, None, ResultFor::Tensor);
         Ok((
             CpuStorage::F32(out),
             Shape::from((d.rows, d.steps, outputs)),
@@ -1258,7 +1271,7 @@ impl CustomOp3 for RecurrenceLast {
         };
         let out = match &self.kept {
             _ if steps == 0 => vec![0.0; rows * hidden],
-            None => run_forward(d, input, weight, plan, None),
+            None => run_forward(d, input, weight, plan, None, ResultFor::Tensor),
             Some(kept) => {
                 // Every hidden state, kept for the backward pass; the result is the last.
                 let mut kept = kept.lock().map_err(|_| {
@@ -1268,7 +1281,7 @@ impl CustomOp3 for RecurrenceLast {
                     last_only: false,
                     ..plan
                 };
-                let all = run_forward(d, input, weight, every, Some(&mut kept));
+                let all = run_forward(d, input, weight, every, Some(&mut kept), ResultFor::Trace);
                 let last = all
                     .chunks_exact(steps * hidden)
                     .flat_map(|row| &row[(steps - 1) * hidden..])
@@ -1448,9 +1461,16 @@ impl CustomOp2 for Recurrence {
                 let mut kept = kept.lock().map_err(|_| {
                     candle_core::Error::Msg("lstm recurrence: trace poisoned".into())
                 })?;
-                run_forward(d, input, weight, Plan::default(), Some(&mut kept))
+                run_forward(
+                    d,
+                    input,
+                    weight,
+                    Plan::default(),
+                    Some(&mut kept),
+                    ResultFor::Tensor,
+                )
             }
-            None => run_forward(d, input, weight, Plan::default(), None),
+            None => run_forward(d, input, weight, Plan::default(), None, ResultFor::Tensor),
         };
         Ok((
             CpuStorage::F32(out),
