@@ -335,7 +335,9 @@ fn forward_chunk(
     };
     let mut cell = vec![0.0f32; m * h];
     let mut hidden = vec![0.0f32; m * h];
-    let mut projected = vec![0.0f32; m * outputs];
+    // With an output layer, every step's hidden states (steps, rows, hidden), for one gemm
+    // over all steps after the recurrence.
+    let mut every_hidden = scratch::take(if output.is_some() { d.steps * m * h } else { 0 });
     // With an input weight, every step's raw input embedded (if there is an embedding) and
     // projected before the recurrence, in one gemm: (steps, rows, 4 hidden), biases included.
     // (No closure here: it would not be compiled for the processor's instructions.)
@@ -412,28 +414,37 @@ fn forward_chunk(
                 out[r * h..(r + 1) * h].copy_from_slice(hr);
             }
         }
-        if let Some(w) = output {
-            let (weight, bias) = w.split_at(h * outputs);
-            gemm(
-                (m, outputs, h),
-                &hidden,
-                Read::Plain,
-                weight,
-                Read::Plain,
-                &mut projected,
-                false,
-            );
-            for r in 0..m {
-                let dst = &mut out[(r * d.steps + t) * outputs..][..outputs];
-                for ((y, p), b) in dst.iter_mut().zip(&projected[r * outputs..]).zip(bias) {
-                    *y = p + b;
-                }
-            }
+        if output.is_some() {
+            every_hidden[t * m * h..(t + 1) * m * h].copy_from_slice(&hidden);
         }
         if let Some(trace) = trace.as_mut() {
             trace.cells[t * m * h..(t + 1) * m * h].copy_from_slice(&cell);
         }
     }
+    if let Some(w) = output {
+        // The output layer of every step at once: (steps, rows, outputs), then the bias and
+        // the result's (rows, steps, outputs) order.
+        let (weight, bias) = w.split_at(h * outputs);
+        let mut projected = scratch::take(d.steps * m * outputs);
+        gemm(
+            (d.steps * m, outputs, h),
+            &every_hidden,
+            Read::Plain,
+            weight,
+            Read::Plain,
+            &mut projected,
+            false,
+        );
+        for (j, p) in projected.chunks_exact(outputs.max(1)).enumerate() {
+            let (t, r) = (j / m, j % m);
+            let dst = &mut out[(r * d.steps + t) * outputs..][..outputs];
+            for ((y, p), b) in dst.iter_mut().zip(p).zip(bias) {
+                *y = p + b;
+            }
+        }
+        scratch::give(projected);
+    }
+    scratch::give(every_hidden);
     scratch::give(projected_input);
 }
 
