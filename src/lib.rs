@@ -43,14 +43,23 @@ pub fn keep_freed_pages() {
     });
 }
 
-/// Fixes the worker counts candle reads. Unless `RAYON_NUM_THREADS` is set, candle asks the
-/// operating system for the processor count at each matrix product (reading /proc and
-/// sysfs: a few percent of a training step); this sets the variable once to the count candle
-/// would find (the physical cores), which rayon's global pool then uses as well (instead of
-/// every logical processor). Unless `CANDLE_NUM_THREADS` is set, it also sets that to 1:
-/// candle then runs its large element-wise operations on the calling thread instead of in
-/// its own pool of spinning workers, which competed for the cores with rayon's workers (the
-/// fused recurrences and gemm): 20 to 30 % of a training step on two cores.
+/// Fixes the worker counts candle reads and pins rayon's workers. Unless
+/// `RAYON_NUM_THREADS` is set, candle asks the operating system for the processor count at
+/// each matrix product (reading /proc and sysfs: a few percent of a training step); this sets
+/// the variable once to the count candle would find (the physical cores), which rayon's
+/// global pool then uses as well (instead of every logical processor). Unless
+/// `CANDLE_NUM_THREADS` is set, it also sets that to 1: candle then runs its large
+/// element-wise operations on the calling thread instead of in its own pool of spinning
+/// workers, which competed for the cores with rayon's workers (the fused recurrences and
+/// gemm): 20 to 30 % of a training step on two cores.
+///
+/// When the pool has one worker per processor the process may run on (the whole machine,
+/// or the whole set `taskset` or a cgroup allows), worker k is pinned to the k-th of them:
+/// the fused recurrences hand every step's rows to the same workers, and a worker that the
+/// kernel moved to the other core found its rows' gates and states in the wrong cache (10 to
+/// 25 % of a training step on two cores). A pool of fewer workers, as when several
+/// processes share the machine (`RAYON_NUM_THREADS=1` each), is not pinned, and
+/// `ROUNDVIEW_PIN_THREADS=0` turns pinning off.
 ///
 /// # Safety
 /// Changes the process environment: call it before any other thread exists (at the start
@@ -65,4 +74,52 @@ pub unsafe fn pin_thread_count() {
         // SAFETY: as above.
         unsafe { std::env::set_var("CANDLE_NUM_THREADS", "1") };
     }
+    let threads = candle_core::utils::get_num_threads();
+    let cpus = affinity::allowed_cpus();
+    let wanted = std::env::var("ROUNDVIEW_PIN_THREADS").map_or(true, |v| v != "0");
+    if wanted && threads > 1 && threads == cpus.len() {
+        // If the global pool already exists (a library user built it), it stays as it is.
+        let _ = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .start_handler(move |k| affinity::pin_current_thread(cpus[k % cpus.len()]))
+            .build_global();
+    }
+}
+
+/// Processor affinity of threads (Linux; elsewhere nothing is pinned).
+mod affinity {
+    /// The processors this process may run on, in order.
+    #[cfg(target_os = "linux")]
+    pub fn allowed_cpus() -> Vec<usize> {
+        // SAFETY: sched_getaffinity writes at most the size passed into the zeroed set.
+        unsafe {
+            let mut set: libc::cpu_set_t = std::mem::zeroed();
+            if libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) != 0 {
+                return Vec::new();
+            }
+            (0..libc::CPU_SETSIZE as usize)
+                .filter(|&cpu| libc::CPU_ISSET(cpu, &set))
+                .collect()
+        }
+    }
+
+    /// Pins the calling thread to processor `cpu` (if that fails, it stays unpinned).
+    #[cfg(target_os = "linux")]
+    pub fn pin_current_thread(cpu: usize) {
+        // SAFETY: a zeroed set with one processor in it, of the size passed; pid 0 is the
+        // calling thread.
+        unsafe {
+            let mut set: libc::cpu_set_t = std::mem::zeroed();
+            libc::CPU_SET(cpu, &mut set);
+            libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
+        }
+    }
+
+    #[cfg(not(target_os = "linux"))]
+    pub fn allowed_cpus() -> Vec<usize> {
+        Vec::new()
+    }
+
+    #[cfg(not(target_os = "linux"))]
+    pub fn pin_current_thread(_cpu: usize) {}
 }
