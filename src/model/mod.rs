@@ -16,6 +16,23 @@ mod train;
 #[cfg(test)]
 mod tests;
 
+/// The f32 values of a custom operation's operand `what` (named in errors with the
+/// operation `op`), which must be contiguous.
+pub(crate) fn contiguous_f32<'a>(
+    storage: &'a candle_core::CpuStorage,
+    layout: &candle_core::Layout,
+    op: &str,
+    what: &str,
+) -> candle_core::Result<&'a [f32]> {
+    let candle_core::CpuStorage::F32(data) = storage else {
+        candle_core::bail!("{op}: {what} must be f32");
+    };
+    match layout.contiguous_offsets() {
+        Some((a, b)) => Ok(&data[a..b]),
+        None => candle_core::bail!("{op}: {what} must be contiguous"),
+    }
+}
+
 use std::path::PathBuf;
 
 pub use config::{ModelConfig, PredictorConfig, TrainingConfig, Variant};

@@ -419,15 +419,7 @@ mod tests {
             } else {
                 apart.narrow(0, start, count).unwrap().max(0).unwrap()
             };
-            let got = fused.get(b).unwrap();
-            let diff = (got - expected)
-                .unwrap()
-                .abs()
-                .unwrap()
-                .max_all()
-                .unwrap()
-                .to_scalar::<f32>()
-                .unwrap();
+            let diff = super::super::tests::max_abs_diff(&fused.get(b).unwrap(), &expected);
             assert_eq!(diff, 0.0, "ego {b}");
             start += count;
         }
@@ -476,16 +468,7 @@ mod tests {
             .max(1)
             .unwrap();
         let fused = bn.train_relu_segment_max(&x, &counts).unwrap();
-        let diff = |a: &Tensor, b: &Tensor| {
-            (a - b)
-                .unwrap()
-                .abs()
-                .unwrap()
-                .max_all()
-                .unwrap()
-                .to_scalar::<f32>()
-                .unwrap()
-        };
+        let diff = super::super::tests::max_abs_diff;
         assert!(diff(&fused, &apart) < 1e-5, "{}", diff(&fused, &apart));
         let probe = Tensor::randn(0f32, 1.0, (counts.len(), 6), &device).unwrap();
         let loss = |t: &Tensor| (t * &probe).unwrap().sum_all().unwrap();

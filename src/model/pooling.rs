@@ -107,16 +107,6 @@ struct Winners {
     scale: Vec<f32>,
 }
 
-fn contiguous<'a>(storage: &'a CpuStorage, layout: &Layout, what: &str) -> Result<&'a [f32]> {
-    let CpuStorage::F32(data) = storage else {
-        candle_core::bail!("pooling: {what} must be f32");
-    };
-    match layout.contiguous_offsets() {
-        Some((a, b)) => Ok(&data[a..b]),
-        None => candle_core::bail!("pooling: {what} must be contiguous"),
-    }
-}
-
 impl CustomOp3 for NormReluMax {
     fn name(&self) -> &'static str {
         "pooling-norm-relu-max"
@@ -132,9 +122,9 @@ impl CustomOp3 for NormReluMax {
         l3: &Layout,
     ) -> Result<(CpuStorage, Shape)> {
         let (n, c) = self.check(l1, l2, l3)?;
-        let x = contiguous(s1, l1, "the features")?;
-        let weight = contiguous(s2, l2, "the weight")?;
-        let bias = contiguous(s3, l3, "the bias")?;
+        let x = super::contiguous_f32(s1, l1, "pooling", "the features")?;
+        let weight = super::contiguous_f32(s2, l2, "pooling", "the weight")?;
+        let bias = super::contiguous_f32(s3, l3, "pooling", "the bias")?;
         let pooled = self.winners(x, (n, c), weight, bias).value;
         Ok((CpuStorage::F32(pooled), Shape::from((self.counts.len(), c))))
     }

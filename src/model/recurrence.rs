@@ -1153,9 +1153,9 @@ impl CustomOp3 for RecurrenceOutput {
                 d.hidden
             );
         }
-        let input = contiguous_f32(s1, l1, "the projected input")?;
-        let weight = contiguous_f32(s2, l2, "the recurrent weight")?;
-        let output = contiguous_f32(s3, l3, "the output weight")?;
+        let input = super::contiguous_f32(s1, l1, "lstm recurrence", "the projected input")?;
+        let weight = super::contiguous_f32(s2, l2, "lstm recurrence", "the recurrent weight")?;
+        let output = super::contiguous_f32(s3, l3, "lstm recurrence", "the output weight")?;
         let plan = Plan {
             output: Some(output),
             ..Plan::default()
@@ -1266,12 +1266,12 @@ impl CustomOp3 for RecurrenceLast {
             hidden,
             constant: false,
         };
-        let input = contiguous_f32(s1, l1, "the input")?;
-        let weight = contiguous_f32(s2, l2, "the recurrent weight")?;
+        let input = super::contiguous_f32(s1, l1, "lstm recurrence", "the input")?;
+        let weight = super::contiguous_f32(s2, l2, "lstm recurrence", "the recurrent weight")?;
         let weights = self.weights(
             raw,
             hidden,
-            contiguous_f32(s3, l3, "the input weight")?,
+            super::contiguous_f32(s3, l3, "lstm recurrence", "the input weight")?,
             l3.shape(),
         )?;
         let plan = Plan {
@@ -1418,16 +1418,6 @@ impl Recurrence {
     }
 }
 
-fn contiguous_f32<'a>(storage: &'a CpuStorage, layout: &Layout, what: &str) -> Result<&'a [f32]> {
-    let CpuStorage::F32(data) = storage else {
-        candle_core::bail!("lstm recurrence: {what} must be f32");
-    };
-    match layout.contiguous_offsets() {
-        Some((a, b)) => Ok(&data[a..b]),
-        None => candle_core::bail!("lstm recurrence: {what} must be contiguous"),
-    }
-}
-
 impl Recurrence {
     fn dims(&self, input: &Shape, weight: &Shape) -> Result<Dims> {
         let (rows, input_steps, g4) = input.dims3()?;
@@ -1465,8 +1455,8 @@ impl CustomOp2 for Recurrence {
         l2: &Layout,
     ) -> Result<(CpuStorage, Shape)> {
         let d = self.dims(l1.shape(), l2.shape())?;
-        let input = contiguous_f32(s1, l1, "the projected input")?;
-        let weight = contiguous_f32(s2, l2, "the recurrent weight")?;
+        let input = super::contiguous_f32(s1, l1, "lstm recurrence", "the projected input")?;
+        let weight = super::contiguous_f32(s2, l2, "lstm recurrence", "the recurrent weight")?;
         let out = match &self.kept {
             Some(kept) => {
                 let mut kept = kept.lock().map_err(|_| {

@@ -214,18 +214,7 @@ fn the_fused_recurrence_matches_candles_step_by_step_lstm_with_its_gradients() {
             (&gw_fused, &gw_ref, "weight"),
             (&gx_fused, &gx_ref, "input"),
         ] {
-            let scale = b
-                .abs()
-                .unwrap()
-                .max_all()
-                .unwrap()
-                .to_scalar::<f32>()
-                .unwrap();
-            let diff = max_abs_diff(a, b);
-            assert!(
-                diff <= 1e-4 * scale.max(1.0),
-                "{what} gradient differs by {diff} (scale {scale})"
-            );
+            assert_gradient_close(a, b, what);
         }
     }
 }
@@ -265,7 +254,7 @@ fn the_fused_recurrence_with_its_output_layer_matches_the_two_apart() {
 }
 
 /// The largest absolute difference between two tensors of one shape.
-fn max_abs_diff(a: &candle_core::Tensor, b: &candle_core::Tensor) -> f32 {
+pub(crate) fn max_abs_diff(a: &candle_core::Tensor, b: &candle_core::Tensor) -> f32 {
     (a - b)
         .unwrap()
         .abs()
@@ -274,6 +263,23 @@ fn max_abs_diff(a: &candle_core::Tensor, b: &candle_core::Tensor) -> f32 {
         .unwrap()
         .to_scalar::<f32>()
         .unwrap()
+}
+
+/// Asserts that gradient `got` is within 1e-4 of `reference`, relative to the reference's
+/// largest magnitude where that exceeds 1.
+fn assert_gradient_close(got: &candle_core::Tensor, reference: &candle_core::Tensor, what: &str) {
+    let scale = reference
+        .abs()
+        .unwrap()
+        .max_all()
+        .unwrap()
+        .to_scalar::<f32>()
+        .unwrap();
+    let diff = max_abs_diff(got, reference);
+    assert!(
+        diff <= 1e-4 * scale.max(1.0),
+        "gradient of {what} differs by {diff} (scale {scale})"
+    );
 }
 
 #[test]
@@ -307,18 +313,10 @@ fn the_fused_projection_recurrence_and_last_state_match_the_steps_apart() {
             tensors.push((name.clone(), var.as_tensor().clone()));
         }
         for (name, t) in tensors {
-            let (a, f) = (grads_apart.get(&t).unwrap(), grads_fused.get(&t).unwrap());
-            let scale = a
-                .abs()
-                .unwrap()
-                .max_all()
-                .unwrap()
-                .to_scalar::<f32>()
-                .unwrap();
-            let max_diff = max_abs_diff(a, f);
-            assert!(
-                max_diff <= 1e-4 * scale.max(1.0),
-                "gradient of {name} differs by {max_diff} (scale {scale})"
+            assert_gradient_close(
+                grads_fused.get(&t).unwrap(),
+                grads_apart.get(&t).unwrap(),
+                &name,
             );
         }
     }
@@ -385,18 +383,7 @@ fn the_fused_embedding_projection_and_recurrence_match_the_layers_apart() {
                 again < 1e-6,
                 "the second backward pass of {name} differs by {again}"
             );
-            let scale = a
-                .abs()
-                .unwrap()
-                .max_all()
-                .unwrap()
-                .to_scalar::<f32>()
-                .unwrap();
-            let max_diff = max_abs_diff(a, f);
-            assert!(
-                max_diff <= 1e-4 * scale.max(1.0),
-                "gradient of {name} differs by {max_diff} (scale {scale})"
-            );
+            assert_gradient_close(f, a, &name);
         }
     }
 }
