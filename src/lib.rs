@@ -123,3 +123,24 @@ mod affinity {
     #[cfg(not(target_os = "linux"))]
     pub fn pin_current_thread(_cpu: usize) {}
 }
+
+#[cfg(all(test, target_os = "linux"))]
+mod tests {
+    use super::affinity;
+
+    #[test]
+    fn a_pinned_thread_runs_on_the_one_processor_it_was_given() {
+        let cpus = affinity::allowed_cpus();
+        assert!(!cpus.is_empty());
+        assert!(cpus.windows(2).all(|w| w[0] < w[1]));
+        let last = *cpus.last().unwrap();
+        // In a thread of its own, so that the test's thread keeps its affinity.
+        let seen = std::thread::spawn(move || {
+            affinity::pin_current_thread(last);
+            affinity::allowed_cpus()
+        })
+        .join()
+        .unwrap();
+        assert_eq!(seen, vec![last]);
+    }
+}
