@@ -15,6 +15,9 @@ use crate::round::{
     AgentClass, Recording, RecordingMeta, TrackMeta, Tracks, recording_meta_from_fields,
 };
 
+/// The largest chunk (uncompressed) roundview reads; its writer's chunks are a few MB.
+const MAX_CHUNK_BYTES: u64 = 1 << 30;
+
 /// An open roundview MCAP file.
 pub struct Bag {
     path: PathBuf,
@@ -143,6 +146,70 @@ impl Bag {
         }
     }
 
+    /// The (log time, channel, payload) of every message of one chunk, in the chunk's order.
+    ///
+    /// The chunk is decompressed whole into a buffer of the size its index and its header
+    /// agree on, its CRC checked, and only then its records parsed, each bounded by that
+    /// buffer: a damaged file is an error, never an unbounded allocation.
+    fn chunk_messages(
+        &self,
+        index: &mcap::records::ChunkIndex,
+    ) -> Result<Vec<(u64, u16, Vec<u8>)>, BagError> {
+        let damaged = |what: String| {
+            BagError::content(
+                &self.path,
+                format!(
+                    "chunk at byte {}: {what} (the file is damaged)",
+                    index.chunk_start_offset
+                ),
+            )
+        };
+        let start = usize::try_from(index.chunk_start_offset).unwrap_or(usize::MAX);
+        let end = start.saturating_add(usize::try_from(index.chunk_length).unwrap_or(usize::MAX));
+        // The chunk record: opcode (1 byte), record length (8 bytes), then its body.
+        let body = self
+            .data
+            .get(start.saturating_add(9)..end)
+            .filter(|_| self.data.get(start) == Some(&mcap::records::op::CHUNK))
+            .ok_or_else(|| damaged("the chunk index points outside the file".into()))?;
+        let (header, compressed) =
+            match mcap::parse_record(mcap::records::op::CHUNK, body).map_err(self.fail())? {
+                mcap::records::Record::Chunk { header, data } => (header, data),
+                _ => return Err(damaged("not a chunk record".into())),
+            };
+        if header.uncompressed_size != index.uncompressed_size
+            || header.uncompressed_size > MAX_CHUNK_BYTES
+        {
+            return Err(damaged(format!(
+                "its header claims {} bytes uncompressed, its index {} (at most {} expected)",
+                header.uncompressed_size, index.uncompressed_size, MAX_CHUNK_BYTES
+            )));
+        }
+        let size = header.uncompressed_size as usize;
+        let records = match header.compression.as_str() {
+            "zstd" => zstd::bulk::decompress(&compressed, size)
+                .map_err(|e| damaged(format!("zstd: {e}")))?,
+            "" => compressed.into_owned(),
+            other => return Err(damaged(format!("unsupported compression `{other}`"))),
+        };
+        if records.len() != size {
+            return Err(damaged(format!(
+                "{} bytes uncompressed, its header says {size}",
+                records.len()
+            )));
+        }
+        if header.uncompressed_crc != 0 && crc32fast::hash(&records) != header.uncompressed_crc {
+            return Err(damaged("CRC mismatch".into()));
+        }
+        let mut out = Vec::new();
+        for record in mcap::read::LinearReader::sans_magic(&records) {
+            if let mcap::records::Record::Message { header, data } = record.map_err(self.fail())? {
+                out.push((header.log_time, header.channel_id, data.into_owned()));
+            }
+        }
+        Ok(out)
+    }
+
     /// The messages of one channel within a time range, decoded chunk by chunk.
     fn messages_in(
         &self,
@@ -152,14 +219,9 @@ impl Bag {
     ) -> Result<Vec<(u64, Vec<u8>)>, BagError> {
         let mut out = Vec::new();
         for index in self.chunks_in(from_ns, to_ns) {
-            for message in self
-                .summary
-                .stream_chunk(&self.data, index)
-                .map_err(self.fail())?
-            {
-                let message = message.map_err(self.fail())?;
-                if message.channel.id == channel && (from_ns..=to_ns).contains(&message.log_time) {
-                    out.push((message.log_time, message.data.into_owned()));
+            for (log_time, id, data) in self.chunk_messages(index)? {
+                if id == channel && (from_ns..=to_ns).contains(&log_time) {
+                    out.push((log_time, data));
                 }
             }
         }
@@ -174,16 +236,9 @@ impl Bag {
         to_ns: u64,
     ) -> Result<Vec<TrackFrame>, BagError> {
         let mut frames = Vec::new();
-        for message in self
-            .summary
-            .stream_chunk(&self.data, index)
-            .map_err(self.fail())?
-        {
-            let message = message.map_err(self.fail())?;
-            if message.channel.id == self.tracks_channel
-                && (from_ns..=to_ns).contains(&message.log_time)
-            {
-                frames.push(decode_frame(&self.path, &message.data)?);
+        for (log_time, id, data) in self.chunk_messages(index)? {
+            if id == self.tracks_channel && (from_ns..=to_ns).contains(&log_time) {
+                frames.push(decode_frame(&self.path, &data)?);
             }
         }
         Ok(frames)

@@ -7,7 +7,7 @@ use roundview::round::{AgentClass, DatasetFolder, read_recording};
 use serde_json::Value;
 
 use crate::clients::{python, script};
-use crate::util::{run_err, run_ok};
+use crate::util::{run, run_err, run_ok};
 
 /// The embedded default recording (it holds every class of road user).
 fn embedded() -> PathBuf {
@@ -295,6 +295,49 @@ fn a_truncated_or_corrupt_mcap_is_a_clear_error() {
         !out.join("data/02_tracks.csv").exists(),
         "export wrote a file from a corrupt input"
     );
+}
+
+#[test]
+fn damage_anywhere_in_an_mcap_is_an_error_or_changes_nothing() {
+    // 64 damaged bytes at 24 places from the header to the footer: each export either
+    // fails with exit code 1 and names the file, or (damage where nothing is read, such as
+    // the summary's statistics) reproduces the recording exactly. Never a crash: mcap's own
+    // chunk reader aborted on a damaged chunk's record lengths.
+    let dir = tempfile::tempdir().unwrap();
+    let mcap = convert(dir.path(), "02.mcap");
+    let bytes = std::fs::read(&mcap).unwrap();
+    let original = std::fs::read(embedded().join("data/02_tracks.csv")).unwrap();
+    for place in 0..24 {
+        let at = (bytes.len() - 64) * place / 23;
+        let mut damaged = bytes.clone();
+        for b in &mut damaged[at..at + 64] {
+            *b ^= 0x5a;
+        }
+        let path = dir.path().join(format!("damaged-{place}.mcap"));
+        std::fs::write(&path, &damaged).unwrap();
+        let out = dir.path().join(format!("out-{place}"));
+        let output = run(&[
+            "export",
+            path.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+        ]);
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        match output.status.code() {
+            Some(1) => {
+                assert!(
+                    stderr.contains(&format!("damaged-{place}.mcap")),
+                    "{stderr}"
+                );
+                assert!(!out.join("data/02_tracks.csv").exists(), "byte {at}");
+            }
+            Some(0) => assert!(
+                std::fs::read(out.join("data/02_tracks.csv")).unwrap() == original,
+                "damage at byte {at} exported a different recording"
+            ),
+            other => panic!("damage at byte {at}: exit {other:?}\n{stderr}"),
+        }
+    }
 }
 
 #[test]
