@@ -1,12 +1,14 @@
 #!/usr/bin/env bash
 # Trains the four shipped variants on the synthetic training set (tools/make_training_set.sh)
 # and evaluates them together. Each epoch sees at most MAX_SAMPLES training samples, drawn anew
-# every epoch; 0 (the default, as the shipped models) means every training sample: the method's
-# 5 + 3 full epochs of the 475,519 training samples, about 20 minutes per model here (about
-# 3,000 samples/s on one core of this machine; two variants can train side by side with
-# RAYON_NUM_THREADS=1).
+# every epoch; 0 (the default, as the shipped models) means every training sample (about
+# 470,000). The shipped models use the method's 5 MSE epochs and 5 NLL epochs (the method's 3
+# left the validation loss still falling by a tenth per epoch on this set; the best epoch on
+# validation is kept either way): about 25 minutes per model here at about 3,500 samples/s on
+# one core. JOBS=2 trains two variants side by side, one core each.
 # The test-split figures use 20,000 (per model) and 30,000 (the table) evenly spaced test samples.
-# usage: [VARIANTS="3d-a 3d-m 3d 2d"] tools/train_models.sh DATASET_DIR [MAX_SAMPLES]
+# usage: [VARIANTS="3d-a 3d-m 3d 2d"] [JOBS=1] [MSE_EPOCHS=5] [NLL_EPOCHS=5] \
+#        tools/train_models.sh DATASET_DIR [MAX_SAMPLES]
 set -euo pipefail
 data="${1:?usage: tools/train_models.sh DATASET_DIR [MAX_SAMPLES]}"
 max="${2:-0}"
@@ -14,7 +16,9 @@ cd "$(dirname "$0")/.."
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/roundview-target}"
 cargo build --release --quiet
 roundview="$CARGO_TARGET_DIR/release/roundview"
-for variant in ${VARIANTS:-3d-a 3d-m 3d 2d}; do
-  "$roundview" --quiet train --data "$data" --variant "$variant" --max-samples-per-epoch "$max" --out "assets/models/$variant"
-done
+jobs="${JOBS:-1}"
+if [ "$jobs" -gt 1 ]; then export RAYON_NUM_THREADS=1; fi
+printf '%s\n' ${VARIANTS:-3d-a 3d-m 3d 2d} | xargs -P "$jobs" -I{} \
+  "$roundview" --quiet train --data "$data" --variant {} --max-samples-per-epoch "$max" \
+  --mse-epochs "${MSE_EPOCHS:-5}" --nll-epochs "${NLL_EPOCHS:-5}" --out "assets/models/{}"
 "$roundview" eval --data "$data" --max-samples 30000 --models assets/models/2d,assets/models/3d,assets/models/3d-m,assets/models/3d-a --json assets/models/eval.json

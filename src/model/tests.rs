@@ -43,7 +43,7 @@ fn a_tiny_training_run_lowers_the_loss_and_save_load_predicts_the_same() {
         .unwrap();
         let probe = make_batch(&set, &train[..128], p.device()).unwrap();
         let before = evaluate_loss(&p, &set, &train, Phase::Mse).unwrap().0;
-        for _ in 0..6 {
+        for _ in 0..10 {
             for chunk in train.chunks(64) {
                 let batch = make_batch(&set, chunk, p.device()).unwrap();
                 train_step(&p, &mut optimizer, &batch, Phase::Mse).unwrap();

@@ -114,8 +114,15 @@ pub struct SynthConfig {
     pub critical_gap_sigma: f64,
     /// Waiting time after which a driver starts to accept shorter gaps, in s.
     pub patience_s: f64,
-    /// Amplitude of a driver's slow lateral wander within the lane in m.
+    /// Amplitude of a driver's slow lateral wander within the lane in m (a function of the
+    /// distance driven: a standing vehicle does not drift).
     pub lateral_wander_m: f64,
+    /// A vehicle's wheelbase as a share of its length: its body is drawn between two axles
+    /// that run on its path, so long vehicles follow curves instead of their tangent.
+    pub wheelbase_share: f64,
+    /// Length of road simulated before the view's edge on every arm, in m: drivers come into
+    /// view at the speed they chose out of it, and queues can reach beyond the view.
+    pub upstream_m: f64,
     /// Car following.
     pub idm: IdmConfig,
 }
@@ -145,6 +152,8 @@ impl Default for SynthConfig {
             critical_gap_sigma: 0.22,
             patience_s: 15.0,
             lateral_wander_m: 0.15,
+            upstream_m: 80.0,
+            wheelbase_share: 0.6,
             idm: IdmConfig::default(),
         }
     }
@@ -171,6 +180,18 @@ impl SynthConfig {
             if !(value.is_finite() && value > 0.0) {
                 return Err(format!("{name} must be a positive number, found {value}"));
             }
+        }
+        if !(0.0..=1.0).contains(&self.wheelbase_share) {
+            return Err(format!(
+                "wheelbase_share must lie in [0, 1], found {}",
+                self.wheelbase_share
+            ));
+        }
+        if !(self.upstream_m.is_finite() && self.upstream_m >= 0.0) {
+            return Err(format!(
+                "upstream_m must be a non-negative number, found {}",
+                self.upstream_m
+            ));
         }
         if self.flow_veh_per_h.len() != num_arms {
             return Err(format!(

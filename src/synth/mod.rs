@@ -44,7 +44,7 @@ pub fn simulate(site: &Site, config: &SynthConfig) -> Result<Recording, SynthErr
     config
         .validate(site.arms.len())
         .map_err(SynthError::Config)?;
-    let network = Network::new(site);
+    let network = Network::new(site, config.upstream_m);
     if network.routes.is_empty() {
         return Err(SynthError::NoRoutes(site.name.clone()));
     }

@@ -140,6 +140,33 @@ impl Path {
         }
     }
 
+    /// The pose of a rigid body whose axles run on the path `half_wheelbase_m` before and
+    /// behind arc length `s_m`: centred between them and along their chord, so that a long
+    /// vehicle in a curve stays over its lane instead of sticking out along the tangent.
+    pub fn body_pose(&self, s_m: f64, half_wheelbase_m: f64) -> Pose {
+        let centre = self.pose_at(s_m);
+        if half_wheelbase_m <= 0.0 {
+            return centre;
+        }
+        let front = self.pose_at(s_m + half_wheelbase_m);
+        let rear = self.pose_at(s_m - half_wheelbase_m);
+        let (dx, dy) = (front.x_m - rear.x_m, front.y_m - rear.y_m);
+        if dx.hypot(dy) < 1e-6 {
+            return centre;
+        }
+        Pose {
+            x_m: 0.5 * (front.x_m + rear.x_m),
+            y_m: 0.5 * (front.y_m + rear.y_m),
+            // Unwrapped like the path's own headings: the chord's direction nearest to the
+            // centre's tangent.
+            heading_rad: centre.heading_rad
+                + (dy.atan2(dx) - centre.heading_rad + std::f64::consts::PI)
+                    .rem_euclid(std::f64::consts::TAU)
+                - std::f64::consts::PI,
+            curvature_per_m: centre.curvature_per_m,
+        }
+    }
+
     /// Arc length of the sample nearest to a point, searched in `[from_m, to_m]`, and the
     /// distance to it.
     pub fn project(&self, x_m: f64, y_m: f64, from_m: f64, to_m: f64) -> (f64, f64) {

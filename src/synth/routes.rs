@@ -150,8 +150,10 @@ fn angle_of(site: &Site, p: [f64; 2]) -> f64 {
 }
 
 impl Network {
-    /// Builds the routes and crossings of a site.
-    pub fn new(site: &Site) -> Network {
+    /// Builds the routes and crossings of a site; every vehicle route starts `upstream_m`
+    /// before the view's edge on the straight continuation of its lane, so that drivers
+    /// come into view at the speed they chose out of it (and queues can grow out of view).
+    pub fn new(site: &Site, upstream_m: f64) -> Network {
         let mut routes = Vec::new();
         let arms = site.arms.len();
         for (entry_arm, arm) in site.arms.iter().enumerate() {
@@ -173,9 +175,9 @@ impl Network {
                 };
                 for &(use_left, inner) in choices {
                     let entry = if use_left { left } else { right };
-                    if let Some(route) =
-                        ring_route(site, entry_arm, exit_arm, turn, entry.zone, inner)
-                    {
+                    if let Some(route) = ring_route(
+                        site, entry_arm, exit_arm, turn, entry.zone, inner, upstream_m,
+                    ) {
                         routes.push(route);
                     }
                 }
@@ -188,7 +190,7 @@ impl Network {
                 .as_ref()
                 .and_then(|to| site.arms.iter().position(|a| &a.name == to));
             if let (Some(entry_arm), Some(exit_arm)) = (entry_arm, exit_arm) {
-                let path = Path::through(&lane.centerline_m, 4.0);
+                let path = Path::through(&upstream(&lane.centerline_m, upstream_m), 4.0);
                 let length = path.length_m();
                 // The bypass joins its exit lane where it stops curving, near its end.
                 let exit_lane = site.lane(site.arms[exit_arm].exit_lane, LaneKind::Exit);
@@ -241,6 +243,30 @@ impl Network {
     }
 }
 
+/// `lane` with a straight road of `length_m` before its first point, in the direction of its
+/// first segment, at 1 m spacing (the lane's own points follow unchanged).
+fn upstream(lane: &[[f64; 2]], length_m: f64) -> Vec<[f64; 2]> {
+    let (Some(a), Some(b)) = (lane.first(), lane.get(1)) else {
+        return lane.to_vec();
+    };
+    let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+    let norm = dx.hypot(dy);
+    if norm <= 0.0 || length_m <= 0.0 {
+        return lane.to_vec();
+    }
+    let (ux, uy) = (dx / norm, dy / norm);
+    let n = length_m.ceil() as usize;
+    let mut points: Vec<[f64; 2]> = (1..=n)
+        .rev()
+        .map(|i| {
+            let back = length_m * i as f64 / n as f64;
+            [a[0] - ux * back, a[1] - uy * back]
+        })
+        .collect();
+    points.extend_from_slice(lane);
+    points
+}
+
 fn ring_route(
     site: &Site,
     entry_arm: usize,
@@ -248,6 +274,7 @@ fn ring_route(
     turn: Turn,
     entry_lane: ZoneId,
     inner: bool,
+    upstream_m: f64,
 ) -> Option<Route> {
     let entry = site.lane(entry_lane, LaneKind::Entry)?;
     let exit_zone = site.arms[exit_arm].exit_lane;
@@ -267,7 +294,7 @@ fn ring_route(
         turn != Turn::Right,
         inner,
     );
-    let mut points = entry.centerline_m.clone();
+    let mut points = upstream(&entry.centerline_m, upstream_m);
     points.extend(arc);
     points.extend(exit.centerline_m.iter().copied());
     let path = Path::through(&points, 7.0);

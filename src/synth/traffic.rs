@@ -6,7 +6,7 @@ use rand::{RngExt, SeedableRng};
 use rand_distr::{Distribution, Exp, LogNormal, Normal};
 
 use super::config::SynthConfig;
-use super::path::{Path, STEP_M};
+use super::path::{Path, Pose, STEP_M};
 use super::routes::{Merge, Network, Stream, Turn};
 use crate::round::AgentClass;
 use crate::site::Site;
@@ -146,7 +146,7 @@ impl<'a> Simulation<'a> {
             self.arrivals(t);
             self.spawn_pending();
             self.advance(dt);
-            self.observe(u32::try_from(step).ok(), t);
+            self.observe(u32::try_from(step).ok());
             self.agents.retain(|a| !a.done);
         }
     }
@@ -205,12 +205,15 @@ impl<'a> Simulation<'a> {
         (w.max(w_min), l.max(l_min))
     }
 
-    fn wander(&mut self, amplitude: f64) -> [(f64, f64, f64); 2] {
+    /// A road user's slow lateral wander within its lane: two sines of the distance driven
+    /// (amplitude in m, wavenumber per m, phase), with periods of 7 to 14 s and 2.5 to 5 s at
+    /// the user's typical speed.
+    fn wander(&mut self, amplitude: f64, typical_mps: f64) -> [(f64, f64, f64); 2] {
         let one = |rng: &mut ChaCha8Rng, share: f64, period_lo: f64, period_hi: f64| {
             let period = period_lo + (period_hi - period_lo) * rng.random::<f64>();
             (
                 amplitude * share * (0.5 + rng.random::<f64>()),
-                std::f64::consts::TAU / period,
+                std::f64::consts::TAU / (period * typical_mps.max(0.5)),
                 std::f64::consts::TAU * rng.random::<f64>(),
             )
         };
@@ -293,7 +296,7 @@ impl<'a> Simulation<'a> {
         };
         let desired_mps = self.speed_profile(route, &driver);
         let (width_m, length_m) = self.size_of(class);
-        let wander = self.wander(cfg.lateral_wander_m);
+        let wander = self.wander(cfg.lateral_wander_m, 0.5 * (v_approach + v_ring));
         Agent {
             kind: Kind::Vehicle { route },
             class,
@@ -351,7 +354,7 @@ impl<'a> Simulation<'a> {
         let (width_m, length_m) = self.size_of(AgentClass::Pedestrian);
         let speed = normal(&mut self.rng, 1.35, 0.18).clamp(0.8, 2.0);
         let n = self.net.crossings[crossing].path.x_m.len();
-        let wander = self.wander(0.1);
+        let wander = self.wander(0.1, speed);
         // People keep to the right of the footway, so that those walking the other way pass.
         let lateral_offset_m = normal(&mut self.rng, -0.7, 0.2).clamp(-1.2, -0.2);
         Agent {
@@ -443,13 +446,23 @@ impl<'a> Simulation<'a> {
         }
     }
 
-    fn position(&self, agent: &Agent, t: f64) -> (f64, f64, f64) {
-        let pose = self.path(agent.kind).pose_at(agent.s_m);
+    /// Where an agent's body is: between its axles on its path (see [`Path::body_pose`]).
+    fn body_pose(&self, agent: &Agent) -> Pose {
+        let half_wheelbase_m = if agent.class.is_vru() {
+            0.0
+        } else {
+            self.cfg.wheelbase_share * agent.length_m / 2.0
+        };
+        self.path(agent.kind).body_pose(agent.s_m, half_wheelbase_m)
+    }
+
+    fn position(&self, agent: &Agent) -> (f64, f64, f64) {
+        let pose = self.body_pose(agent);
         let offset = agent.lateral_offset_m
             + agent
                 .wander
                 .iter()
-                .map(|(a, w, p)| a * (w * t + p).sin())
+                .map(|(a, k, p)| a * (k * agent.s_m + p).sin())
                 .sum::<f64>();
         let (s, c) = pose.heading_rad.sin_cos();
         (
@@ -475,7 +488,7 @@ impl<'a> Simulation<'a> {
             if Some(j) == me_index || other.done {
                 continue;
             }
-            let other_pose = self.path(other.kind).pose_at(other.s_m);
+            let other_pose = self.body_pose(other);
             let (dx, dy) = (other_pose.x_m - pose.x_m, other_pose.y_m - pose.y_m);
             let forward = dx * hc + dy * hs;
             if forward <= 0.0 || dx.hypot(dy) > range_m + 10.0 {
@@ -880,12 +893,12 @@ impl<'a> Simulation<'a> {
 
     /// Retires road users that reached their path's end or left the view, and records a row
     /// of every road user in view when `frame` is a recorded frame.
-    fn observe(&mut self, frame: Option<u32>, t: f64) {
+    fn observe(&mut self, frame: Option<u32>) {
         let image = self.site.image;
         for i in 0..self.agents.len() {
             let agent = &self.agents[i];
             let path = self.path(agent.kind);
-            let (x, y, heading) = self.position(agent, t);
+            let (x, y, heading) = self.position(agent);
             let inside = image.contains(x, y);
             let at_end = agent.s_m >= path.length_m() - 0.25;
             if at_end || (agent.seen && !inside) {
@@ -899,13 +912,14 @@ impl<'a> Simulation<'a> {
             let Some(frame) = frame else { continue };
             let agent = &self.agents[i];
             let pose = path.pose_at(agent.s_m);
-            let wander_rate: f64 = agent
+            let v = agent.v_mps;
+            // d/dt of the wander at s(t): its slope along the path times the speed.
+            let v_lat: f64 = agent
                 .wander
                 .iter()
-                .map(|(a, w, p)| a * w * (w * t + p).cos())
-                .sum();
-            let v_lat = if agent.v_mps > 0.05 { wander_rate } else { 0.0 };
-            let v = agent.v_mps;
+                .map(|(a, k, p)| a * k * (k * agent.s_m + p).cos())
+                .sum::<f64>()
+                * v;
             let a_lon = agent.a_mps2;
             let a_lat = v * v * pose.curvature_per_m;
             let (s, c) = heading.sin_cos();
