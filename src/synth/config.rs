@@ -117,6 +117,9 @@ pub struct SynthConfig {
     /// Amplitude of a driver's slow lateral wander within the lane in m (a function of the
     /// distance driven: a standing vehicle does not drift).
     pub lateral_wander_m: f64,
+    /// How much wider than its own lane a driver moving out to the outer ring lane looks for
+    /// vehicles ahead, in m (those in the lane it moves into).
+    pub lane_change_lookout_m: f64,
     /// A vehicle's wheelbase as a share of its length: its body is drawn between two axles
     /// that run on its path, so long vehicles follow curves instead of their tangent.
     pub wheelbase_share: f64,
@@ -154,6 +157,7 @@ impl Default for SynthConfig {
             lateral_wander_m: 0.15,
             upstream_m: 80.0,
             wheelbase_share: 0.6,
+            lane_change_lookout_m: 2.0,
             idm: IdmConfig::default(),
         }
     }

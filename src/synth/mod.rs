@@ -146,4 +146,22 @@ mod tests {
         assert!(a.num_tracks() > 5, "{} tracks", a.num_tracks());
         assert_eq!(a.meta.last_frame(), 500);
     }
+
+    #[test]
+    fn the_recording_that_once_gridlocked_keeps_moving() {
+        // Seed 1023 (training recording 23) gridlocked when a bus waiting at the W entry
+        // reached over the W exit lane: its rows doubled and the ring stood still.
+        let recording = test_recording(900.0, 90.0, 1023);
+        let summary = crate::summary::summarize(&recording, &Site::neuweiler(), 0.2);
+        assert!(
+            summary.median_speed_mps.ring > 5.0,
+            "ring median {} m/s",
+            summary.median_speed_mps.ring
+        );
+        assert!(
+            recording.tracks.len() < 400_000,
+            "{} rows",
+            recording.tracks.len()
+        );
+    }
 }

@@ -210,4 +210,30 @@ mod tests {
         );
         assert!((path.length_m() - std::f64::consts::PI * radius).abs() < 1.0);
     }
+
+    #[test]
+    fn a_body_on_a_circle_lies_on_the_chord_between_its_axles() {
+        let radius = 20.0;
+        let points: Vec<[f64; 2]> = (0..=180)
+            .map(|d| {
+                let a = (d as f64).to_radians();
+                [radius * a.cos(), radius * a.sin()]
+            })
+            .collect();
+        let path = Path::through(&points, 3.0);
+        let s = path.length_m() / 2.0;
+        let centre = path.pose_at(s);
+        let body = path.body_pose(s, 5.0);
+        // The chord's midpoint lies inside the circle, at sqrt(r^2 - (chord / 2)^2), and the
+        // chord is parallel to the tangent at the centre (the circle's symmetry).
+        // (The smoothed circle is slightly smaller than the points' one.)
+        let r = centre.x_m.hypot(centre.y_m);
+        let inside = r * (5.0 / r).cos();
+        assert!((body.x_m.hypot(body.y_m) - inside).abs() < 0.05, "{body:?}");
+        assert!(
+            (body.heading_rad - centre.heading_rad).abs() < 0.01,
+            "{body:?}"
+        );
+        assert_eq!(path.body_pose(s, 0.0), centre);
+    }
 }

@@ -72,6 +72,8 @@ pub struct Merge {
     pub s_m: f64,
     /// The point where the route has joined the other stream.
     pub point_m: [f64; 2],
+    /// Arc length of that point.
+    pub end_s_m: f64,
     /// Which stream it joins.
     pub stream: Stream,
 }
@@ -207,6 +209,7 @@ impl Network {
                     Some(Merge {
                         s_m: (s_join - 8.0).max(0.0),
                         point_m: [join.x_m, join.y_m],
+                        end_s_m: s_join,
                         stream: Stream::ExitLane { arm: exit_arm },
                     })
                 });
@@ -325,6 +328,7 @@ fn ring_route(
         Merge {
             s_m: path.nearest_s(from[0], from[1]),
             point_m: to,
+            end_s_m: path.nearest_s(to[0], to[1]),
             stream: Stream::OuterLane {
                 from_deg: start.rem_euclid(360.0),
                 to_deg: end.rem_euclid(360.0),

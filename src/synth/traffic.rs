@@ -483,6 +483,19 @@ impl<'a> Simulation<'a> {
     ) -> Option<Leader> {
         let pose = path.pose_at(s_m);
         let (hs, hc) = pose.heading_rad.sin_cos();
+        // A driver moving out into the outer lane also watches that lane ahead: a slower
+        // vehicle there is followed, not cut in front of.
+        let lookout_m = match me.kind {
+            Kind::Vehicle { route } => self.net.routes[route]
+                .merge
+                .filter(|m| {
+                    matches!(m.stream, Stream::OuterLane { .. })
+                        && s_m > m.s_m - 10.0
+                        && s_m < m.end_s_m
+                })
+                .map_or(0.0, |_| self.cfg.lane_change_lookout_m),
+            Kind::Pedestrian { .. } => 0.0,
+        };
         let mut best: Option<Leader> = None;
         for (j, other) in self.agents.iter().enumerate() {
             if Some(j) == me_index || other.done {
@@ -519,7 +532,7 @@ impl<'a> Simulation<'a> {
             } else if i_walk {
                 0.8
             } else {
-                0.45
+                0.45 + lookout_m
             };
             if lateral > me.width_m / 2.0 + across + margin {
                 continue;
