@@ -193,16 +193,21 @@ impl Path {
 mod tests {
     use super::*;
 
-    #[test]
-    fn a_circle_has_the_curvature_of_its_radius() {
-        let radius = 20.0;
+    /// A smoothed half circle of `radius` around the origin, counter-clockwise from (r, 0).
+    fn half_circle(radius: f64) -> Path {
         let points: Vec<[f64; 2]> = (0..=180)
             .map(|d| {
                 let a = (d as f64).to_radians();
                 [radius * a.cos(), radius * a.sin()]
             })
             .collect();
-        let path = Path::through(&points, 3.0);
+        Path::through(&points, 3.0)
+    }
+
+    #[test]
+    fn a_circle_has_the_curvature_of_its_radius() {
+        let radius = 20.0;
+        let path = half_circle(radius);
         let mid = path.pose_at(path.length_m() / 2.0);
         assert!(
             (mid.curvature_per_m - 1.0 / radius).abs() < 0.005,
@@ -213,14 +218,7 @@ mod tests {
 
     #[test]
     fn a_body_on_a_circle_lies_on_the_chord_between_its_axles() {
-        let radius = 20.0;
-        let points: Vec<[f64; 2]> = (0..=180)
-            .map(|d| {
-                let a = (d as f64).to_radians();
-                [radius * a.cos(), radius * a.sin()]
-            })
-            .collect();
-        let path = Path::through(&points, 3.0);
+        let path = half_circle(20.0);
         let s = path.length_m() / 2.0;
         let centre = path.pose_at(s);
         let body = path.body_pose(s, 5.0);
