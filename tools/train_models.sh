@@ -2,12 +2,12 @@
 # Trains the four shipped variants on the synthetic training set (tools/make_training_set.sh)
 # and evaluates them together. Each epoch sees at most MAX_SAMPLES training samples, drawn anew
 # every epoch; 0 (the default, as the shipped models) means every training sample (about
-# 470,000). The shipped models use the method's 5 MSE epochs and 5 NLL epochs (the method's 3
-# left the validation loss still falling by a tenth per epoch on this set; the best epoch on
-# validation is kept either way): about 25 minutes per model here at about 3,500 samples/s on
-# one core. JOBS=2 trains two variants side by side, one core each.
+# 490,000). The shipped models use 5 MSE epochs, as the method, and 10 NLL epochs instead of
+# its 3 (after 3 the validation loss was still falling by a tenth or more per epoch on this
+# set; the best epoch on validation is kept either way): about 16 minutes per model here with
+# JOBS=2, which trains two variants side by side, one core each.
 # The test-split figures use 20,000 (per model) and 30,000 (the table) evenly spaced test samples.
-# usage: [VARIANTS="3d-a 3d-m 3d 2d"] [JOBS=1] [MSE_EPOCHS=5] [NLL_EPOCHS=5] \
+# usage: [VARIANTS="3d-a 3d-m 3d 2d"] [JOBS=1] [MSE_EPOCHS=5] [NLL_EPOCHS=10] \
 #        tools/train_models.sh DATASET_DIR [MAX_SAMPLES]
 set -euo pipefail
 data="${1:?usage: tools/train_models.sh DATASET_DIR [MAX_SAMPLES]}"
@@ -20,5 +20,5 @@ jobs="${JOBS:-1}"
 if [ "$jobs" -gt 1 ]; then export RAYON_NUM_THREADS=1; fi
 printf '%s\n' ${VARIANTS:-3d-a 3d-m 3d 2d} | xargs -P "$jobs" -I{} \
   "$roundview" --quiet train --data "$data" --variant {} --max-samples-per-epoch "$max" \
-  --mse-epochs "${MSE_EPOCHS:-5}" --nll-epochs "${NLL_EPOCHS:-5}" --out "assets/models/{}"
+  --mse-epochs "${MSE_EPOCHS:-5}" --nll-epochs "${NLL_EPOCHS:-10}" --out "assets/models/{}"
 "$roundview" eval --data "$data" --max-samples 30000 --models assets/models/2d,assets/models/3d,assets/models/3d-m,assets/models/3d-a --json assets/models/eval.json
