@@ -146,7 +146,8 @@ impl Bag {
         }
     }
 
-    /// The (log time, channel, payload) of every message of one chunk, in the chunk's order.
+    /// The (log time, payload) of the messages of one channel in one chunk, in the chunk's
+    /// order.
     ///
     /// The chunk is decompressed whole into a buffer of the size its index and its header
     /// agree on, its CRC checked, and only then its records parsed, each bounded by that
@@ -154,7 +155,8 @@ impl Bag {
     fn chunk_messages(
         &self,
         index: &mcap::records::ChunkIndex,
-    ) -> Result<Vec<(u64, u16, Vec<u8>)>, BagError> {
+        channel: u16,
+    ) -> Result<Vec<(u64, Vec<u8>)>, BagError> {
         let damaged = |what: String| {
             BagError::content(
                 &self.path,
@@ -203,8 +205,10 @@ impl Bag {
         }
         let mut out = Vec::new();
         for record in mcap::read::LinearReader::sans_magic(&records) {
-            if let mcap::records::Record::Message { header, data } = record.map_err(self.fail())? {
-                out.push((header.log_time, header.channel_id, data.into_owned()));
+            if let mcap::records::Record::Message { header, data } = record.map_err(self.fail())?
+                && header.channel_id == channel
+            {
+                out.push((header.log_time, data.into_owned()));
             }
         }
         Ok(out)
@@ -219,8 +223,8 @@ impl Bag {
     ) -> Result<Vec<(u64, Vec<u8>)>, BagError> {
         let mut out = Vec::new();
         for index in self.chunks_in(from_ns, to_ns) {
-            for (log_time, id, data) in self.chunk_messages(index)? {
-                if id == channel && (from_ns..=to_ns).contains(&log_time) {
+            for (log_time, data) in self.chunk_messages(index, channel)? {
+                if (from_ns..=to_ns).contains(&log_time) {
                     out.push((log_time, data));
                 }
             }
@@ -236,8 +240,8 @@ impl Bag {
         to_ns: u64,
     ) -> Result<Vec<TrackFrame>, BagError> {
         let mut frames = Vec::new();
-        for (log_time, id, data) in self.chunk_messages(index)? {
-            if id == self.tracks_channel && (from_ns..=to_ns).contains(&log_time) {
+        for (log_time, data) in self.chunk_messages(index, self.tracks_channel)? {
+            if (from_ns..=to_ns).contains(&log_time) {
                 frames.push(decode_frame(&self.path, &data)?);
             }
         }
