@@ -173,7 +173,9 @@ impl Bag {
             .data
             .get(start.saturating_add(9)..end)
             .filter(|_| self.data.get(start) == Some(&mcap::records::op::CHUNK))
-            .ok_or_else(|| damaged("the chunk index points outside the file".into()))?;
+            .ok_or_else(|| {
+                damaged("the chunk index points outside the file or not at a chunk".into())
+            })?;
         let (header, compressed) =
             match mcap::parse_record(mcap::records::op::CHUNK, body).map_err(self.fail())? {
                 mcap::records::Record::Chunk { header, data } => (header, data),

@@ -191,11 +191,15 @@ impl SynthConfig {
                 self.wheelbase_share
             ));
         }
-        if !(self.upstream_m.is_finite() && self.upstream_m >= 0.0) {
-            return Err(format!(
-                "upstream_m must be a non-negative number, found {}",
-                self.upstream_m
-            ));
+        for (name, value) in [
+            ("upstream_m", self.upstream_m),
+            ("lane_change_lookout_m", self.lane_change_lookout_m),
+        ] {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(format!(
+                    "{name} must be a non-negative number, found {value}"
+                ));
+            }
         }
         if self.flow_veh_per_h.len() != num_arms {
             return Err(format!(
