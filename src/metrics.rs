@@ -337,11 +337,15 @@ pub fn truth_of(set: &crate::dataset::SampleSet, i: usize) -> (Vec<[f32; 3]>, Ve
 /// most probable mode, -P, and the mixture mean, -W), and for the variants with maneuvers
 /// one more, -T: the mode of the true maneuver, what the mixture would give with perfect
 /// maneuver heads (a diagnostic that separates classification from regression error).
+/// With `heads`, two more for those variants: the mixture mean with the true acceleration
+/// class and the location head's probabilities (name + `a`), and with the true location and
+/// the acceleration head's (name + `l`): which head costs what.
 pub fn evaluate_model(
     predictor: &crate::model::Predictor,
     set: &crate::dataset::SampleSet,
     indices: &[usize],
     step_s: f64,
+    heads: bool,
 ) -> Result<Vec<Figures>, crate::model::ModelError> {
     let variant = predictor.config.variant;
     let steps = set.future_steps;
@@ -365,6 +369,13 @@ pub fn evaluate_model(
     };
     let mut true_mode =
         multimodal.then(|| Accumulator::new(&true_mode_name, steps, step_s, heading));
+    // (true acceleration, true location) substituted into the mixture mean.
+    let mut given = (multimodal && heads).then(|| {
+        (
+            main.empty_like(&format!("{}a", main.name)),
+            main.empty_like(&format!("{}l", main.name)),
+        )
+    });
     for chunk in indices.chunks(256) {
         let batch = crate::dataset::make_batch(set, chunk, predictor.device())?;
         let prediction = predictor.predict(&batch)?;
@@ -398,6 +409,24 @@ pub fn evaluate_model(
                     a == usize::from(set.acceleration[i]),
                 );
                 main.add_maneuver(right.0, right.1);
+                if let Some((with_acceleration, with_location)) = &mut given {
+                    let (l, a) = (
+                        usize::from(set.location[i]),
+                        usize::from(set.acceleration[i]),
+                    );
+                    with_acceleration.add(
+                        &prediction.mixture_mean_given(b, None, Some(a)),
+                        &modes,
+                        &truth,
+                        &mask,
+                    );
+                    with_location.add(
+                        &prediction.mixture_mean_given(b, Some(l), None),
+                        &modes,
+                        &truth,
+                        &mask,
+                    );
+                }
                 if let Some(true_mode) = &mut true_mode {
                     let k =
                         usize::from(set.acceleration[i]) * locations + usize::from(set.location[i]);
@@ -421,6 +450,10 @@ pub fn evaluate_model(
         None => vec![main.figures()],
     };
     rows.extend(true_mode.map(|t| t.figures()));
+    if let Some((with_acceleration, with_location)) = given {
+        rows.push(with_acceleration.figures());
+        rows.push(with_location.figures());
+    }
     Ok(rows)
 }
 

@@ -30,6 +30,11 @@ pub struct EvalArgs {
     /// Also write the figures as JSON here.
     #[arg(long)]
     pub json: Option<PathBuf>,
+    /// Two diagnostic rows per model with maneuvers: the mixture mean with the true
+    /// acceleration class (name + `a`) and with the true location (name + `l`) in place of
+    /// that head's probabilities.
+    #[arg(long)]
+    pub heads: bool,
     /// Site file (default: the embedded Neuweiler site).
     #[arg(long)]
     pub site: Option<PathBuf>,
@@ -79,7 +84,9 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     let step_s = method.downsample as f64 / 25.0;
     let mut rows = Vec::new();
     for predictor in &predictors {
-        rows.extend(evaluate_model(predictor, &set, &indices, step_s)?);
+        rows.extend(evaluate_model(
+            predictor, &set, &indices, step_s, args.heads,
+        )?);
     }
     for baseline in [Baseline::Cv, Baseline::Ctrv] {
         rows.push(evaluate_baseline(&set, &indices, baseline, step_s));

@@ -97,16 +97,51 @@ impl Prediction {
         a * locations + l
     }
 
+    /// The mixture mean of sample b with one head's probabilities replaced by the truth
+    /// (a one-hot on `true_location` or `true_acceleration`, whichever is given): what the
+    /// mixture would score with that head perfect, the other as it is.
+    pub fn mixture_mean_given(
+        &self,
+        b: usize,
+        true_location: Option<usize>,
+        true_acceleration: Option<usize>,
+    ) -> Vec<[f32; 3]> {
+        let locations = self.location.len() / self.batch;
+        let accelerations = self.acceleration.len() / self.batch;
+        let one_hot = |truth: Option<usize>, i: usize, p: f32| match truth {
+            Some(t) => f32::from(u8::from(t == i)),
+            None => p,
+        };
+        let weights: Vec<f32> = (0..self.modes)
+            .map(|k| {
+                let (a, l) = (k / locations, k % locations);
+                one_hot(true_location, l, self.location[b * locations + l])
+                    * one_hot(
+                        true_acceleration,
+                        a,
+                        self.acceleration[b * accelerations + a],
+                    )
+            })
+            .collect();
+        let total = weights.iter().sum::<f32>().max(f32::MIN_POSITIVE);
+        let normalised: Vec<f32> = weights.iter().map(|w| w / total).collect();
+        self.weighted_mean(b, &normalised)
+    }
+
     /// The mixture mean of sample b (3D-A-W): sum over k of P(k) mean_k, per step.
     pub fn mixture_mean(&self, b: usize) -> Vec<[f32; 3]> {
-        let p = self.probabilities(b);
+        self.weighted_mean(b, self.probabilities(b))
+    }
+
+    /// Sum over k of weights[k] mean_k of sample b, per step.
+    fn weighted_mean(&self, b: usize, weights: &[f32]) -> Vec<[f32; 3]> {
         (0..self.steps)
             .map(|s| {
                 let mut out = [0.0f32; 3];
-                for (k, &pk) in p.iter().enumerate() {
+                for (k, &w) in weights.iter().enumerate() {
                     let q = self.point(b, k, s);
                     for d in 0..3 {
-                        out[d] += pk * q[d];
+                        out[d] += w * q[d];
                     }
                 }
                 out

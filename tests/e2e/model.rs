@@ -56,15 +56,20 @@ fn anchors_train_and_eval_run_end_to_end() {
         "{command}"
     );
     let figures = dir.path().join("eval.json");
-    let stdout = run_ok(&[
-        "eval",
-        "--data",
-        &data,
-        "--models",
-        model.to_str().unwrap(),
-        "--json",
-        figures.to_str().unwrap(),
-    ]);
+    let eval = |extra: &[&str]| {
+        let mut args = vec![
+            "eval",
+            "--data",
+            &data,
+            "--models",
+            model.to_str().unwrap(),
+            "--json",
+            figures.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        run_ok(&args)
+    };
+    let stdout = eval(&[]);
     for row in [
         "3D-A-P",
         "3D-A-W",
@@ -82,6 +87,24 @@ fn anchors_train_and_eval_run_end_to_end() {
     assert_eq!(rows.as_array().unwrap().len(), 5);
     assert_eq!(rows[2]["name"], "3D-A-T");
     assert!(rows[1]["rmse_m"][3].as_f64().unwrap() > 0.0);
+
+    // --heads: the mixture mean with each head replaced by the truth, after 3D-A-T.
+    let stdout = eval(&["--heads"]);
+    let with_heads: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&figures).unwrap()).unwrap();
+    assert_eq!(with_heads.as_array().unwrap().len(), 7, "{stdout}");
+    assert_eq!(with_heads[3]["name"], "3D-A-Wa");
+    assert_eq!(with_heads[4]["name"], "3D-A-Wl");
+    // The other rows are unchanged by the flag.
+    assert_eq!(with_heads[1], rows[1]);
+    let (mixture, given) = (
+        rows[1]["rmse_m"][3].as_f64().unwrap(),
+        with_heads[3]["rmse_m"][3].as_f64().unwrap(),
+    );
+    assert!(
+        given > 0.0 && given.is_finite() && given != mixture,
+        "{given} {mixture}"
+    );
 }
 
 #[test]
