@@ -126,6 +126,9 @@ pub struct SynthConfig {
     /// Length of road simulated before the view's edge on every arm, in m: drivers come into
     /// view at the speed they chose out of it, and queues can reach beyond the view.
     pub upstream_m: f64,
+    /// A simulation in which every vehicle in the ring has stood still this long, in s, has
+    /// gridlocked: `synth` stops with an error instead of writing a recording of it.
+    pub gridlock_s: f64,
     /// Car following.
     pub idm: IdmConfig,
 }
@@ -158,6 +161,7 @@ impl Default for SynthConfig {
             upstream_m: 80.0,
             wheelbase_share: 0.6,
             lane_change_lookout_m: 2.0,
+            gridlock_s: 60.0,
             idm: IdmConfig::default(),
         }
     }
@@ -173,6 +177,7 @@ impl SynthConfig {
             ("ring_speed_mps", self.ring_speed_mps),
             ("lateral_acceleration_mps2", self.lateral_acceleration_mps2),
             ("critical_gap_s", self.critical_gap_s),
+            ("gridlock_s", self.gridlock_s),
             ("idm.max_acceleration_mps2", self.idm.max_acceleration_mps2),
             (
                 "idm.comfortable_deceleration_mps2",

@@ -32,6 +32,21 @@ pub enum SynthError {
     /// The site offers nothing to drive on.
     #[error("site {0} has no drivable route (it needs arms with entry and exit lanes)")]
     NoRoutes(String),
+    /// Every vehicle in the ring stood still for `gridlock_s`: the traffic model locked up.
+    #[error(
+        "the traffic gridlocked at {time_s:.1} s (seed {seed}): {vehicles} vehicles in the ring \
+         stood still for {seconds} s; try another seed or lower flows (flow_veh_per_h)"
+    )]
+    Gridlock {
+        /// Simulated time of the detection in s.
+        time_s: f64,
+        /// The seed of the simulation.
+        seed: u64,
+        /// Vehicles standing in the ring.
+        vehicles: usize,
+        /// The configured gridlock time in s.
+        seconds: f64,
+    },
 }
 
 fn round4(v: f64) -> f64 {
@@ -50,7 +65,14 @@ pub fn simulate(site: &Site, config: &SynthConfig) -> Result<Recording, SynthErr
     }
     let last_frame = (config.duration_s * config.frame_rate_hz).round() as u32;
     let mut simulation = traffic::Simulation::new(site, &network, config);
-    simulation.run(last_frame);
+    simulation
+        .run(last_frame)
+        .map_err(|g| SynthError::Gridlock {
+            time_s: g.time_s,
+            seed: config.seed,
+            vehicles: g.vehicles,
+            seconds: config.gridlock_s,
+        })?;
 
     let mut tracks = Tracks::default();
     let mut tracks_meta = Vec::new();
@@ -163,5 +185,23 @@ mod tests {
             "{} rows",
             recording.tracks.len()
         );
+    }
+
+    #[test]
+    fn a_gridlock_is_an_error_not_a_recording() {
+        // Long bodies drawn along their path's tangent (no wheelbase) lock seed 1023 up.
+        let config = SynthConfig {
+            duration_s: 900.0,
+            seed: 1023,
+            wheelbase_share: 0.0,
+            ..SynthConfig::default()
+        };
+        match simulate(&Site::neuweiler(), &config) {
+            Err(SynthError::Gridlock { vehicles, .. }) => assert!(vehicles > 0),
+            other => panic!(
+                "expected a gridlock, got {:?}",
+                other.map(|r| r.num_tracks())
+            ),
+        }
     }
 }

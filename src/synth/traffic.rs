@@ -88,6 +88,18 @@ pub(crate) struct Simulation<'a> {
     next_pedestrian_s: f64,
     next_bicycle_s: f64,
     pub(crate) tracks: Vec<TrackLog>,
+    /// How long every vehicle in the ring has stood still, in s.
+    ring_still_s: f64,
+}
+
+/// Every vehicle in the ring stood still for the configured time: the traffic gridlocked.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Gridlock {
+    /// Simulated time of the detection in s from the first recorded frame (negative in the
+    /// warm-up).
+    pub time_s: f64,
+    /// Vehicles standing in the ring.
+    pub vehicles: usize,
 }
 
 fn normal(rng: &mut ChaCha8Rng, mean: f64, sd: f64) -> f64 {
@@ -127,6 +139,7 @@ impl<'a> Simulation<'a> {
             next_pedestrian_s,
             next_bicycle_s,
             tracks: Vec::new(),
+            ring_still_s: 0.0,
         }
     }
 
@@ -137,8 +150,9 @@ impl<'a> Simulation<'a> {
         }
     }
 
-    /// Runs the whole recording: warm-up, then one step per frame up to `last_frame`.
-    pub(crate) fn run(&mut self, last_frame: u32) {
+    /// Runs the whole recording: warm-up, then one step per frame up to `last_frame`; stops
+    /// early when the traffic gridlocks.
+    pub(crate) fn run(&mut self, last_frame: u32) -> Result<(), Gridlock> {
         let dt = 1.0 / self.cfg.frame_rate_hz;
         let warm_up_steps = (self.cfg.warm_up_s * self.cfg.frame_rate_hz).round() as i64;
         for step in -warm_up_steps..=i64::from(last_frame) {
@@ -148,7 +162,40 @@ impl<'a> Simulation<'a> {
             self.advance(dt);
             self.observe(u32::try_from(step).ok());
             self.agents.retain(|a| !a.done);
+            if let Some(vehicles) = self.ring_standing(dt) {
+                return Err(Gridlock {
+                    time_s: t,
+                    vehicles,
+                });
+            }
         }
+        Ok(())
+    }
+
+    /// Counts how long the ring has stood still; the number of vehicles standing in it once
+    /// that is longer than the configured gridlock time.
+    fn ring_standing(&mut self, dt: f64) -> Option<usize> {
+        let mut standing = 0;
+        for agent in &self.agents {
+            let Kind::Vehicle { route } = agent.kind else {
+                continue;
+            };
+            let r = &self.net.routes[route];
+            if r.yield_s_m.is_none() || !agent.committed || agent.s_m > r.ring_exit_s_m {
+                continue;
+            }
+            if agent.v_mps > 0.1 {
+                self.ring_still_s = 0.0;
+                return None;
+            }
+            standing += 1;
+        }
+        if standing == 0 {
+            self.ring_still_s = 0.0;
+            return None;
+        }
+        self.ring_still_s += dt;
+        (self.ring_still_s > self.cfg.gridlock_s).then_some(standing)
     }
 
     fn pick_turn(&mut self) -> Turn {
