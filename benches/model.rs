@@ -8,11 +8,10 @@
 
 use std::time::Instant;
 
-use candle_nn::{AdamW, Optimizer, ParamsAdamW};
 use rand::{RngExt, SeedableRng, rngs::ChaCha8Rng};
 use rand_distr::{Distribution, Poisson, StandardNormal};
 use roundview::dataset::{Anchors, SampleMeta, SampleSet, Split, make_batch};
-use roundview::model::{Phase, Predictor, PredictorConfig, Variant, train_step};
+use roundview::model::{Adam, Phase, Predictor, PredictorConfig, Variant, train_step};
 
 fn random_set(n: usize, rng: &mut ChaCha8Rng, fixed_neighbours: Option<usize>) -> SampleSet {
     let (h, f) = (13, 25);
@@ -105,15 +104,7 @@ fn main() {
             .expect("batch")
         })
         .collect();
-    let mut optimizer = AdamW::new(
-        predictor.variables(),
-        ParamsAdamW {
-            lr: 1e-3,
-            weight_decay: 0.0,
-            ..Default::default()
-        },
-    )
-    .expect("adam");
+    let mut optimizer = Adam::new(predictor.named_variables(), 1e-3).expect("adam");
     for batch in batches.iter().take(5) {
         train_step(&predictor, &mut optimizer, batch, Phase::Nll).expect("step");
     }

@@ -8,8 +8,8 @@ use clap::Args;
 use crate::dataset::{Split, compute_anchors, samples_of};
 use crate::metrics::{evaluate_model, table};
 use crate::model::{
-    COMMAND_FILE, EpochReport, METRICS_FILE, Phase, Predictor, PredictorConfig, TrainProgress,
-    Variant, train,
+    CHECKPOINT_STATE, COMMAND_FILE, EpochReport, METRICS_FILE, Phase, Predictor, PredictorConfig,
+    TrainProgress, Variant, train,
 };
 
 /// Arguments of `roundview train`.
@@ -79,6 +79,13 @@ impl TrainProgress for Bar {
             bar.set_message(format!(
                 "epoch {epoch} ({phase:?}) loss {loss:.3}, {samples_per_s:.0} samples/s"
             ));
+        }
+    }
+
+    fn note(&mut self, message: &str) {
+        match &self.0 {
+            Some(bar) => bar.println(message),
+            None => eprintln!("{message}"),
         }
     }
 
@@ -157,6 +164,7 @@ pub fn run(args: TrainArgs, progress: bool) -> anyhow::Result<()> {
         None
     };
     let mut predictor = Predictor::new(config, anchors).context("failed to build the model")?;
+    let resumed = args.resume && args.out.join(CHECKPOINT_STATE).is_file();
     let bar = super::progress_bar(progress, "training");
     let state = train(
         &mut predictor,
@@ -189,11 +197,15 @@ pub fn run(args: TrainArgs, progress: bool) -> anyhow::Result<()> {
         &args.out.join(METRICS_FILE),
         (serde_json::to_string_pretty(&metrics)? + "\n").as_bytes(),
     )?;
+    // A resumed run adds its command to those that made the checkpoint it continued.
     let command: Vec<String> = std::env::args().collect();
-    crate::round::write_atomically(
-        &args.out.join(COMMAND_FILE),
-        (command.join(" ") + "\n").as_bytes(),
-    )?;
+    let mut commands = if resumed {
+        std::fs::read_to_string(args.out.join(COMMAND_FILE)).unwrap_or_default()
+    } else {
+        String::new()
+    };
+    commands.push_str(&(command.join(" ") + "\n"));
+    crate::round::write_atomically(&args.out.join(COMMAND_FILE), commands.as_bytes())?;
     super::print(&format!(
         "trained {} ({} parameters), kept epoch {:?}\n{}",
         predictor.config.variant.name(),

@@ -6,6 +6,7 @@ mod config;
 mod loss;
 mod lstm;
 mod net;
+mod optim;
 mod physics;
 mod pooling;
 mod predictor;
@@ -39,14 +40,15 @@ pub use config::{ModelConfig, PredictorConfig, TrainingConfig, Variant};
 pub use loss::{cross_entropy, gaussian_nll, masked_mse, masked_nll};
 pub use lstm::Lstm;
 pub use net::{Decoded, Encoded, Net};
+pub use optim::Adam;
 pub use physics::{Baseline, baseline_future};
 pub use predictor::{
     ANCHORS_FILE, COMMAND_FILE, CONFIG_FILE, LossParts, METRICS_FILE, Phase, Prediction, Predictor,
     WEIGHTS_FILE,
 };
 pub use train::{
-    CHECKPOINT_STATE, CHECKPOINT_WEIGHTS, EpochReport, Silent, TrainProgress, TrainState,
-    evaluate_loss, train, train_step,
+    CHECKPOINT_OPTIMIZER, CHECKPOINT_STATE, CHECKPOINT_WEIGHTS, EpochReport, Silent, TrainProgress,
+    TrainState, evaluate_loss, train, train_step,
 };
 
 /// Errors of building, loading, training and running a predictor.

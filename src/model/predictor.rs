@@ -330,6 +330,18 @@ impl Predictor {
         self.varmap.all_vars()
     }
 
+    /// The trainable variables with their names in the weights file, sorted by name.
+    pub fn named_variables(&self) -> Vec<(String, candle_core::Var)> {
+        let mut named: Vec<(String, candle_core::Var)> = self
+            .varmap
+            .data()
+            .lock()
+            .map(|d| d.iter().map(|(n, v)| (n.clone(), v.clone())).collect())
+            .unwrap_or_default();
+        named.sort_by(|a, b| a.0.cmp(&b.0));
+        named
+    }
+
     /// Number of parameters (running statistics excluded).
     pub fn num_parameters(&self) -> usize {
         let data = self.varmap.data().lock().map(|d| {

@@ -32,15 +32,7 @@ fn a_tiny_training_run_lowers_the_loss_and_save_load_predicts_the_same() {
     let train: Vec<usize> = set.indices(Split::Train).into_iter().take(512).collect();
     for variant in [Variant::ThreeDA, Variant::TwoD] {
         let p = predictor(variant, &set);
-        let mut optimizer = <candle_nn::AdamW as candle_nn::Optimizer>::new(
-            p.variables(),
-            candle_nn::ParamsAdamW {
-                lr: 3e-3,
-                weight_decay: 0.0,
-                ..Default::default()
-            },
-        )
-        .unwrap();
+        let mut optimizer = Adam::new(p.named_variables(), 3e-3).unwrap();
         let probe = make_batch(&set, &train[..128], p.device()).unwrap();
         let before = evaluate_loss(&p, &set, &train, Phase::Mse).unwrap().0;
         for _ in 0..10 {
@@ -62,6 +54,39 @@ fn a_tiny_training_run_lowers_the_loss_and_save_load_predicts_the_same() {
         p.save(dir.path()).unwrap();
         let loaded = Predictor::load(dir.path()).unwrap();
         assert_eq!(p.predict(&probe).unwrap(), loaded.predict(&probe).unwrap());
+    }
+}
+
+#[test]
+fn a_resumed_run_ends_with_the_weights_of_an_uninterrupted_one() {
+    let set = small_set();
+    let run = |dir: &std::path::Path, nll_epochs: usize, resume: bool| {
+        let mut p = predictor(Variant::ThreeDA, &set);
+        p.config.training.mse_epochs = 1;
+        p.config.training.nll_epochs = nll_epochs;
+        p.config.training.max_samples_per_epoch = 256;
+        let state = train(&mut p, &set, dir, resume, &mut Silent).unwrap();
+        (p, state)
+    };
+    let straight = tempfile::tempdir().unwrap();
+    let (a, a_state) = run(straight.path(), 2, false);
+    let stopped = tempfile::tempdir().unwrap();
+    run(stopped.path(), 0, false);
+    let (b, b_state) = run(stopped.path(), 2, true);
+    assert_eq!(a_state.epochs.len(), 3);
+    assert_eq!(b_state.optimizer_steps, a_state.optimizer_steps);
+    assert_eq!(b_state.best.map(|b| b.0), a_state.best.map(|b| b.0));
+    let names: Vec<String> = a.named_variables().into_iter().map(|(n, _)| n).collect();
+    for ((name, x), (_, y)) in a.named_variables().iter().zip(b.named_variables().iter()) {
+        let (x, y) = (
+            x.as_tensor().flatten_all().unwrap(),
+            y.as_tensor().flatten_all().unwrap(),
+        );
+        assert_eq!(
+            x.to_vec1::<f32>().unwrap(),
+            y.to_vec1::<f32>().unwrap(),
+            "{name} of {names:?}"
+        );
     }
 }
 

@@ -1,16 +1,16 @@
 //! Training (METHOD.md): Adam, gradient-norm clipping, a few epochs of masked MSE then masked
 //! NLL plus the maneuver cross-entropy, teacher-forced on the true maneuvers; the epoch with
-//! the best validation loss of the last phase is kept; a checkpoint after every epoch lets a
-//! run resume.
+//! the best validation loss of the last phase is kept; a checkpoint after every epoch (the
+//! weights, the optimizer's moments and the epochs so far) lets a run resume exactly.
 
 use std::path::Path;
 use std::time::Instant;
 
-use candle_nn::{AdamW, Optimizer, ParamsAdamW};
 use rand::{SeedableRng, rngs::ChaCha8Rng, seq::SliceRandom};
 use serde::{Deserialize, Serialize};
 
 use super::ModelError;
+use super::optim::Adam;
 use super::predictor::{LossParts, Phase, Predictor};
 use crate::dataset::{SampleSet, Split, make_batch};
 
@@ -18,6 +18,8 @@ use crate::dataset::{SampleSet, Split, make_batch};
 pub const CHECKPOINT_WEIGHTS: &str = "checkpoint.safetensors";
 /// File of the latest checkpoint's state.
 pub const CHECKPOINT_STATE: &str = "checkpoint.json";
+/// File of the latest checkpoint's optimizer moments.
+pub const CHECKPOINT_OPTIMIZER: &str = "checkpoint_optimizer.safetensors";
 
 /// What one epoch did.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -41,6 +43,9 @@ pub struct TrainState {
     pub epochs: Vec<EpochReport>,
     /// The kept epoch and its validation loss.
     pub best: Option<(usize, f64)>,
+    /// Optimizer steps taken (0 in checkpoints written before the optimizer's moments were).
+    #[serde(default)]
+    pub optimizer_steps: usize,
 }
 
 /// Progress of a training run, reported by the library and shown by the CLI.
@@ -57,6 +62,8 @@ pub trait TrainProgress {
     );
     /// An epoch is done.
     fn epoch(&mut self, report: &EpochReport, kept: bool);
+    /// Something the user should know about the run.
+    fn note(&mut self, _message: &str) {}
 }
 
 /// A progress sink that ignores everything.
@@ -107,7 +114,7 @@ pub fn evaluate_loss(
 /// One optimisation step on a batch; returns the loss.
 pub fn train_step(
     predictor: &Predictor,
-    optimizer: &mut AdamW,
+    optimizer: &mut Adam,
     batch: &crate::dataset::Batch,
     phase: Phase,
 ) -> Result<f64, ModelError> {
@@ -162,7 +169,9 @@ pub fn train(
     let mut state = TrainState {
         epochs: Vec::new(),
         best: None,
+        optimizer_steps: 0,
     };
+    let mut optimizer = Adam::new(predictor.named_variables(), cfg.learning_rate)?;
     if resume && dir.join(CHECKPOINT_STATE).is_file() {
         let text = std::fs::read_to_string(dir.join(CHECKPOINT_STATE)).map_err(|source| {
             ModelError::Io {
@@ -175,17 +184,17 @@ pub fn train(
             message: e.to_string(),
         })?;
         predictor.load_weights(&dir.join(CHECKPOINT_WEIGHTS))?;
+        let moments = dir.join(CHECKPOINT_OPTIMIZER);
+        if moments.is_file() && state.optimizer_steps > 0 {
+            optimizer.load(&moments, state.optimizer_steps)?;
+        } else if !state.epochs.is_empty() {
+            progress.note(&format!(
+                "{} holds no optimizer moments (an older checkpoint): Adam starts afresh \
+                 from the checkpoint's weights",
+                dir.display()
+            ));
+        }
     }
-    let mut optimizer = AdamW::new(
-        predictor.variables(),
-        ParamsAdamW {
-            lr: cfg.learning_rate,
-            beta1: 0.9,
-            beta2: 0.999,
-            eps: 1e-8,
-            weight_decay: 0.0,
-        },
-    )?;
     let total_epochs = cfg.mse_epochs + cfg.nll_epochs;
     let final_phase = if cfg.nll_epochs > 0 {
         Phase::Nll
@@ -234,14 +243,23 @@ pub fn train(
             validation_loss,
             samples_per_s,
         };
+        // A best epoch of another phase (a resumed run with a longer schedule) does not count.
+        let best_so_far = state.best.filter(|(epoch, _)| {
+            state
+                .epochs
+                .get(epoch - 1)
+                .is_some_and(|r| r.phase == final_phase)
+        });
         let kept =
-            phase == final_phase && state.best.is_none_or(|(_, best)| validation_loss < best);
+            phase == final_phase && best_so_far.is_none_or(|(_, best)| validation_loss < best);
         if kept {
             state.best = Some((e + 1, validation_loss));
             predictor.save_weights(&weights)?;
         }
         state.epochs.push(report.clone());
+        state.optimizer_steps = optimizer.steps();
         predictor.save_weights(&dir.join(CHECKPOINT_WEIGHTS))?;
+        optimizer.save(&dir.join(CHECKPOINT_OPTIMIZER))?;
         let text = serde_json::to_string_pretty(&state).unwrap_or_default();
         crate::round::write_atomically(&dir.join(CHECKPOINT_STATE), text.as_bytes()).map_err(
             |e| ModelError::Invalid {

@@ -47,6 +47,7 @@ fn anchors_train_and_eval_run_end_to_end() {
         "metrics.json",
         "command.txt",
         "checkpoint.json",
+        "checkpoint_optimizer.safetensors",
     ] {
         assert!(model.join(file).is_file(), "{file} missing");
     }
@@ -55,6 +56,34 @@ fn anchors_train_and_eval_run_end_to_end() {
         command.contains("train") && command.contains("3d-a"),
         "{command}"
     );
+    // One more NLL epoch from the checkpoint: the epochs go on, both commands are kept.
+    run_ok(&[
+        "train",
+        "--data",
+        &data,
+        "--variant",
+        "3d-a",
+        "--mse-epochs",
+        "1",
+        "--nll-epochs",
+        "2",
+        "--max-samples-per-epoch",
+        "384",
+        "--resume",
+        "--out",
+        model.to_str().unwrap(),
+    ]);
+    let commands = std::fs::read_to_string(model.join("command.txt")).unwrap();
+    let lines: Vec<&str> = commands.lines().collect();
+    assert_eq!(lines.len(), 2, "{commands}");
+    assert!(
+        lines[0] == command.trim_end() && lines[1].contains("--resume"),
+        "{commands}"
+    );
+    let metrics: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(model.join("metrics.json")).unwrap())
+            .unwrap();
+    assert_eq!(metrics["epochs"].as_array().unwrap().len(), 3, "{metrics}");
     let figures = dir.path().join("eval.json");
     let eval = |extra: &[&str]| {
         let mut args = vec![
