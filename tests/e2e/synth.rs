@@ -99,3 +99,30 @@ fn bad_synth_arguments_are_clear_errors() {
     ]);
     assert!(stderr.contains("ring_speed_mps"), "{stderr}");
 }
+
+#[test]
+fn a_gridlocked_simulation_exits_with_an_error_and_writes_nothing() {
+    // Seed 1023 locks up when long bodies are drawn along their path's tangent.
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("tangent.toml");
+    std::fs::write(&config, "wheelbase_share = 0.0\n").unwrap();
+    let out = dir.path().join("out");
+    let stderr = run_err(&[
+        "synth",
+        "--config",
+        config.to_str().unwrap(),
+        "--seed",
+        "1023",
+        "--minutes",
+        "15",
+        "--recording-id",
+        "23",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        stderr.contains("gridlocked") && stderr.contains("seed 1023"),
+        "{stderr}"
+    );
+    assert!(!out.join("data").join("23_tracks.csv").exists());
+}
