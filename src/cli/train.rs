@@ -39,6 +39,13 @@ pub struct TrainArgs {
     /// Train on at most this many samples per epoch, drawn anew each epoch.
     #[arg(long)]
     pub max_samples_per_epoch: Option<usize>,
+    /// Adam's learning rate (overrides the configuration).
+    #[arg(long)]
+    pub learning_rate: Option<f64>,
+    /// Train the last this many epochs at the learning rate times `decay_factor` of the
+    /// configuration, 0.1 unless set (overrides the configuration).
+    #[arg(long)]
+    pub decay_epochs: Option<usize>,
     /// Seed.
     #[arg(long)]
     pub seed: Option<u64>,
@@ -128,6 +135,12 @@ pub fn run(args: TrainArgs, progress: bool) -> anyhow::Result<()> {
     }
     if let Some(n) = args.max_samples_per_epoch {
         config.training.max_samples_per_epoch = n;
+    }
+    if let Some(rate) = args.learning_rate {
+        config.training.learning_rate = rate;
+    }
+    if let Some(n) = args.decay_epochs {
+        config.training.decay_epochs = n;
     }
     if let Some(seed) = args.seed {
         config.training.seed = seed;

@@ -112,6 +112,23 @@ pub struct TrainingConfig {
     pub anchor_keep_fraction: f64,
     /// Train on at most this many samples per epoch (0 = all), drawn anew each epoch.
     pub max_samples_per_epoch: usize,
+    /// The last this many epochs train at `learning_rate * decay_factor` (a step decay; 0, the
+    /// method's schedule, keeps one rate throughout).
+    pub decay_epochs: usize,
+    /// The factor of the learning rate in the last `decay_epochs` epochs.
+    pub decay_factor: f64,
+}
+
+impl TrainingConfig {
+    /// The learning rate of epoch `e` (0-based).
+    pub fn learning_rate_of(&self, e: usize) -> f64 {
+        let total = self.mse_epochs + self.nll_epochs;
+        if e + self.decay_epochs >= total {
+            self.learning_rate * self.decay_factor
+        } else {
+            self.learning_rate
+        }
+    }
 }
 
 impl Default for TrainingConfig {
@@ -126,6 +143,8 @@ impl Default for TrainingConfig {
             anchor_min_samples: 20,
             anchor_keep_fraction: 0.8,
             max_samples_per_epoch: 0,
+            decay_epochs: 0,
+            decay_factor: 0.1,
         }
     }
 }
@@ -165,5 +184,25 @@ impl PredictorConfig {
         } else {
             1
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_last_decay_epochs_train_at_the_lower_rate() {
+        let training = TrainingConfig {
+            mse_epochs: 2,
+            nll_epochs: 3,
+            decay_epochs: 2,
+            decay_factor: 0.1,
+            ..TrainingConfig::default()
+        };
+        let rates: Vec<f64> = (0..5).map(|e| training.learning_rate_of(e)).collect();
+        assert_eq!(rates, [1e-3, 1e-3, 1e-3, 1e-3 * 0.1, 1e-3 * 0.1]);
+        let method = TrainingConfig::default();
+        assert!((0..8).all(|e| method.learning_rate_of(e) == method.learning_rate));
     }
 }

@@ -74,6 +74,9 @@ pub enum ModelError {
         /// What is wrong.
         message: String,
     },
+    /// A configuration value is out of range.
+    #[error("invalid training configuration: {0}")]
+    Config(String),
     /// Something the model needs is missing.
     #[error("missing {0}")]
     Missing(String),

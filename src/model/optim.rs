@@ -69,6 +69,11 @@ impl Adam {
         self.steps
     }
 
+    /// Sets the learning rate of the following steps.
+    pub fn set_learning_rate(&mut self, learning_rate: f64) {
+        self.learning_rate = learning_rate;
+    }
+
     /// One update of every variable that has a gradient.
     pub fn step(&mut self, grads: &GradStore) -> Result<(), ModelError> {
         self.steps += 1;

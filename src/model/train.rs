@@ -202,8 +202,15 @@ pub fn train(
         Phase::Mse
     };
     let weights = dir.join(super::predictor::WEIGHTS_FILE);
+    if !(cfg.decay_factor.is_finite() && cfg.decay_factor > 0.0 && cfg.decay_factor <= 1.0) {
+        return Err(ModelError::Config(format!(
+            "decay_factor must lie in (0, 1], found {}",
+            cfg.decay_factor
+        )));
+    }
     for e in state.epochs.len()..total_epochs {
         let phase = phase_of(predictor, e);
+        optimizer.set_learning_rate(cfg.learning_rate_of(e));
         let mut order = train_indices.clone();
         order.shuffle(&mut ChaCha8Rng::seed_from_u64(
             cfg.seed.wrapping_add(e as u64),
