@@ -2,12 +2,14 @@
 # Trains the four shipped variants on the synthetic training set (tools/make_training_set.sh)
 # and evaluates them together. Each epoch sees at most MAX_SAMPLES training samples, drawn anew
 # every epoch; 0 (the default, as the shipped models) means every training sample (about
-# 490,000). The shipped models use 5 MSE epochs, as the method, and 10 NLL epochs instead of
-# its 3 (after 3 the validation loss was still falling by a tenth or more per epoch on this
-# set; the best epoch on validation is kept either way): about 16 minutes per model here with
-# JOBS=2, which trains two variants side by side, one core each.
+# 490,000). The shipped models use 5 MSE epochs, as the method, then 40 NLL epochs instead
+# of its 3, the last 5 of them at a tenth of the learning rate (DECAY_EPOCHS): on this set the
+# validation loss was still falling after 3, 10 and 20 NLL epochs, and the lower rate at the
+# end helped 3D-A (validation loss -1.80 -> -1.95) while 3D only overfitted (its best epoch
+# stayed the 37th); the best epoch on validation is kept either way. About 50 to 60 minutes
+# per model here with JOBS=2, which trains two variants side by side, one core each.
 # The test-split figures use 20,000 (per model) and 30,000 (the table) evenly spaced test samples.
-# usage: [VARIANTS="3d-a 3d-m 3d 2d"] [JOBS=1] [MSE_EPOCHS=5] [NLL_EPOCHS=10] \
+# usage: [VARIANTS="3d-a 3d-m 3d 2d"] [JOBS=1] [MSE_EPOCHS=5] [NLL_EPOCHS=40] [DECAY_EPOCHS=5] \
 #        tools/train_models.sh DATASET_DIR [MAX_SAMPLES]
 set -euo pipefail
 data="${1:?usage: tools/train_models.sh DATASET_DIR [MAX_SAMPLES]}"
@@ -20,5 +22,6 @@ jobs="${JOBS:-1}"
 if [ "$jobs" -gt 1 ]; then export RAYON_NUM_THREADS=1; fi
 printf '%s\n' ${VARIANTS:-3d-a 3d-m 3d 2d} | xargs -P "$jobs" -I{} \
   "$roundview" --quiet train --data "$data" --variant {} --max-samples-per-epoch "$max" \
-  --mse-epochs "${MSE_EPOCHS:-5}" --nll-epochs "${NLL_EPOCHS:-10}" --out "assets/models/{}"
+  --mse-epochs "${MSE_EPOCHS:-5}" --nll-epochs "${NLL_EPOCHS:-40}" \
+  --decay-epochs "${DECAY_EPOCHS:-5}" --out "assets/models/{}"
 "$roundview" eval --data "$data" --max-samples 30000 --models assets/models/2d,assets/models/3d,assets/models/3d-m,assets/models/3d-a --json assets/models/eval.json
