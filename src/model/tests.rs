@@ -91,6 +91,20 @@ fn a_resumed_run_ends_with_the_weights_of_an_uninterrupted_one() {
 }
 
 #[test]
+fn a_decay_factor_out_of_range_is_an_error_before_anything_is_written() {
+    let set = small_set();
+    let mut p = predictor(Variant::ThreeD, &set);
+    p.config.training.decay_factor = 0.0;
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("model");
+    let err = train(&mut p, &set, &out, false, &mut Silent)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("decay_factor must lie in (0, 1]"), "{err}");
+    assert!(!out.exists());
+}
+
+#[test]
 fn the_24_modes_have_probabilities_that_sum_to_one() {
     let set = small_set();
     let p = predictor(Variant::ThreeDA, &set);

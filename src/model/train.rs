@@ -152,6 +152,13 @@ pub fn train(
     resume: bool,
     progress: &mut dyn TrainProgress,
 ) -> Result<TrainState, ModelError> {
+    let cfg = predictor.config.training.clone();
+    if !(cfg.decay_factor.is_finite() && cfg.decay_factor > 0.0 && cfg.decay_factor <= 1.0) {
+        return Err(ModelError::Config(format!(
+            "decay_factor must lie in (0, 1], found {}",
+            cfg.decay_factor
+        )));
+    }
     let train_indices = set.indices(Split::Train);
     let validation = set.indices(Split::Validation);
     if train_indices.is_empty() || validation.is_empty() {
@@ -165,7 +172,6 @@ pub fn train(
         path: dir.to_path_buf(),
         source,
     })?;
-    let cfg = predictor.config.training.clone();
     let mut state = TrainState {
         epochs: Vec::new(),
         best: None,
@@ -202,12 +208,6 @@ pub fn train(
         Phase::Mse
     };
     let weights = dir.join(super::predictor::WEIGHTS_FILE);
-    if !(cfg.decay_factor.is_finite() && cfg.decay_factor > 0.0 && cfg.decay_factor <= 1.0) {
-        return Err(ModelError::Config(format!(
-            "decay_factor must lie in (0, 1], found {}",
-            cfg.decay_factor
-        )));
-    }
     for e in state.epochs.len()..total_epochs {
         let phase = phase_of(predictor, e);
         optimizer.set_learning_rate(cfg.learning_rate_of(e));
