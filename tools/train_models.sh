@@ -5,8 +5,9 @@
 # 490,000). The shipped models use 5 MSE epochs, as the method, then 40 NLL epochs instead
 # of its 3, the last 5 of them at a tenth of the learning rate (DECAY_EPOCHS): on this set the
 # validation loss was still falling after 3, 10 and 20 NLL epochs, and the lower rate at the
-# end helped 3D-A (validation loss -1.80 -> -1.95) while 3D only overfitted (its best epoch
-# stayed the 37th); the best epoch on validation is kept either way. About 50 to 60 minutes
+# end helped 3D-A (validation loss -1.80 -> -1.95) while 3D's validation loss rose (its best
+# epoch stayed the 37th, though its later means are better); the best epoch on validation is
+# kept either way. About 50 to 60 minutes
 # per model here with JOBS=2, which trains two variants side by side, one core each.
 # The test-split figures use 20,000 (per model) and 30,000 (the table) evenly spaced test samples.
 # usage: [VARIANTS="3d-a 3d-m 3d 2d"] [JOBS=1] [MSE_EPOCHS=5] [NLL_EPOCHS=40] [DECAY_EPOCHS=5] \
