@@ -73,7 +73,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         SplitArg::Test => Some(Split::Test),
         SplitArg::All => None,
     };
-    let indices = super::train::evenly(
+    let indices = crate::dataset::evenly(
         split.map_or_else(|| (0..set.len()).collect(), |s| set.indices(s)),
         args.max_samples,
     );

@@ -5,11 +5,11 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Args;
 
-use crate::dataset::{Split, compute_anchors, samples_of};
+use crate::dataset::{Split, compute_anchors, evenly, samples_of};
 use crate::metrics::{evaluate_model, table};
 use crate::model::{
-    CHECKPOINT_STATE, COMMAND_FILE, EpochReport, METRICS_FILE, Phase, Predictor, PredictorConfig,
-    TrainProgress, Variant, train,
+    CHECKPOINT_STATE, COMMAND_FILE, EpochReport, KeepBy, METRICS_FILE, Phase, Predictor,
+    PredictorConfig, TrainProgress, Variant, train,
 };
 
 /// Arguments of `roundview train`.
@@ -46,6 +46,10 @@ pub struct TrainArgs {
     /// configuration, 0.1 unless set (overrides the configuration).
     #[arg(long)]
     pub decay_epochs: Option<usize>,
+    /// Which validation figure picks the kept epoch (overrides the configuration; the
+    /// method's is the validation loss).
+    #[arg(long, value_enum)]
+    pub keep_by: Option<KeepBy>,
     /// Seed.
     #[arg(long)]
     pub seed: Option<u64>,
@@ -58,14 +62,6 @@ pub struct TrainArgs {
     /// Site file (default: the embedded Neuweiler site).
     #[arg(long)]
     pub site: Option<PathBuf>,
-}
-
-/// At most `max` of `indices`, evenly spaced (all when `max` is 0 or larger than the set).
-pub fn evenly(indices: Vec<usize>, max: usize) -> Vec<usize> {
-    if max == 0 || indices.len() <= max {
-        return indices;
-    }
-    (0..max).map(|k| indices[k * indices.len() / max]).collect()
 }
 
 struct Bar(Option<indicatif::ProgressBar>);
@@ -98,11 +94,13 @@ impl TrainProgress for Bar {
 
     fn epoch(&mut self, report: &EpochReport, kept: bool) {
         let line = format!(
-            "epoch {} ({:?}): train {:.4}, validation {:.4}, {:.0} samples/s{}",
+            "epoch {} ({:?}): train {:.4}, validation {:.4} (RMSE at the horizon {:.2} m), \
+             {:.0} samples/s{}",
             report.epoch,
             report.phase,
             report.train_loss,
             report.validation_loss,
+            report.validation_rmse_m.unwrap_or(f64::NAN),
             report.samples_per_s,
             if kept { "  (kept)" } else { "" }
         );
@@ -141,6 +139,9 @@ pub fn run(args: TrainArgs, progress: bool) -> anyhow::Result<()> {
     }
     if let Some(n) = args.decay_epochs {
         config.training.decay_epochs = n;
+    }
+    if let Some(keep_by) = args.keep_by {
+        config.training.keep_by = keep_by;
     }
     if let Some(seed) = args.seed {
         config.training.seed = seed;

@@ -34,3 +34,11 @@ pub fn samples_of(
     }
     Ok(set)
 }
+
+/// At most `max` of `indices`, evenly spaced (all when `max` is 0 or larger than the set).
+pub fn evenly(indices: Vec<usize>, max: usize) -> Vec<usize> {
+    if max == 0 || indices.len() <= max {
+        return indices;
+    }
+    (0..max).map(|k| indices[k * indices.len() / max]).collect()
+}

@@ -90,6 +90,19 @@ impl Default for ModelConfig {
     }
 }
 
+/// Which figure of the validation split picks the epoch a training run keeps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum KeepBy {
+    /// The validation loss of the last phase (METHOD.md): the NLL plus the maneuver
+    /// cross-entropy, so the variances count as much as the means.
+    #[default]
+    ValidationLoss,
+    /// The RMSE of the mixture mean (the mean, for one mode) at the last future step: the
+    /// figure the paper ranks the variants by.
+    ValidationRmse,
+}
+
 /// The training schedule (METHOD.md).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -117,6 +130,10 @@ pub struct TrainingConfig {
     pub decay_epochs: usize,
     /// The factor of the learning rate in the last `decay_epochs` epochs.
     pub decay_factor: f64,
+    /// Which validation figure picks the kept epoch.
+    pub keep_by: KeepBy,
+    /// Validation samples (evenly spaced; 0 = all) of the RMSE reported with every epoch.
+    pub validation_rmse_samples: usize,
 }
 
 impl TrainingConfig {
@@ -145,6 +162,8 @@ impl Default for TrainingConfig {
             max_samples_per_epoch: 0,
             decay_epochs: 0,
             decay_factor: 0.1,
+            keep_by: KeepBy::ValidationLoss,
+            validation_rmse_samples: 10_000,
         }
     }
 }

@@ -36,7 +36,7 @@ pub(crate) fn contiguous_f32<'a>(
 
 use std::path::PathBuf;
 
-pub use config::{ModelConfig, PredictorConfig, TrainingConfig, Variant};
+pub use config::{KeepBy, ModelConfig, PredictorConfig, TrainingConfig, Variant};
 pub use loss::{cross_entropy, gaussian_nll, masked_mse, masked_nll};
 pub use lstm::Lstm;
 pub use net::{Decoded, Encoded, Net};
@@ -48,7 +48,7 @@ pub use predictor::{
 };
 pub use train::{
     CHECKPOINT_OPTIMIZER, CHECKPOINT_STATE, CHECKPOINT_WEIGHTS, EpochReport, Silent, TrainProgress,
-    TrainState, evaluate_loss, train, train_step,
+    TrainState, evaluate_loss, final_step_rmse, train, train_step,
 };
 
 /// Errors of building, loading, training and running a predictor.

@@ -91,6 +91,30 @@ fn a_resumed_run_ends_with_the_weights_of_an_uninterrupted_one() {
 }
 
 #[test]
+fn keeping_by_validation_rmse_keeps_the_epoch_of_the_lowest_rmse() {
+    let set = small_set();
+    let mut p = predictor(Variant::ThreeD, &set);
+    p.config.training.mse_epochs = 1;
+    p.config.training.nll_epochs = 3;
+    p.config.training.max_samples_per_epoch = 256;
+    p.config.training.keep_by = KeepBy::ValidationRmse;
+    let dir = tempfile::tempdir().unwrap();
+    let state = train(&mut p, &set, dir.path(), false, &mut Silent).unwrap();
+    let nll: Vec<(usize, f64)> = state
+        .epochs
+        .iter()
+        .filter(|r| r.phase == Phase::Nll)
+        .map(|r| (r.epoch, r.validation_rmse_m.unwrap()))
+        .collect();
+    assert_eq!(nll.len(), 3);
+    let lowest = nll.iter().min_by(|a, b| a.1.total_cmp(&b.1)).unwrap();
+    assert_eq!(state.best, Some(*lowest));
+    // The weights left in the predictor are the kept epoch's: they give its RMSE again.
+    let validation = crate::dataset::evenly(set.indices(Split::Validation), 10_000);
+    assert_eq!(final_step_rmse(&p, &set, &validation).unwrap(), lowest.1);
+}
+
+#[test]
 fn a_decay_factor_out_of_range_is_an_error_before_anything_is_written() {
     let set = small_set();
     let mut p = predictor(Variant::ThreeD, &set);

@@ -10,6 +10,7 @@ use rand::{SeedableRng, rngs::ChaCha8Rng, seq::SliceRandom};
 use serde::{Deserialize, Serialize};
 
 use super::ModelError;
+use super::config::KeepBy;
 use super::optim::Adam;
 use super::predictor::{LossParts, Phase, Predictor};
 use crate::dataset::{SampleSet, Split, make_batch};
@@ -34,6 +35,20 @@ pub struct EpochReport {
     pub validation_loss: f64,
     /// Training samples per second.
     pub samples_per_s: f64,
+    /// RMSE of the mixture mean at the last future step on the validation split, in m
+    /// (absent in checkpoints written before it was measured).
+    #[serde(default)]
+    pub validation_rmse_m: Option<f64>,
+}
+
+impl EpochReport {
+    /// The figure that decides whether this epoch is kept (lower is better).
+    fn score(&self, keep_by: KeepBy) -> Option<f64> {
+        match keep_by {
+            KeepBy::ValidationLoss => Some(self.validation_loss),
+            KeepBy::ValidationRmse => self.validation_rmse_m,
+        }
+    }
 }
 
 /// The state saved with a checkpoint.
@@ -109,6 +124,33 @@ pub fn evaluate_loss(
             maneuver: parts.maneuver / n,
         },
     ))
+}
+
+/// The plain RMSE of the mixture mean (the mean, for one mode) at the last future step over
+/// the samples `indices` whose last step is known, in m.
+pub fn final_step_rmse(
+    predictor: &Predictor,
+    set: &SampleSet,
+    indices: &[usize],
+) -> Result<f64, ModelError> {
+    let f = set.future_steps;
+    let last = f - 1;
+    let (mut sum, mut count) = (0.0f64, 0usize);
+    for chunk in indices.chunks(predictor.config.training.batch_size.max(1)) {
+        let batch = make_batch(set, chunk, predictor.device())?;
+        let prediction = predictor.predict(&batch)?;
+        for (b, &i) in chunk.iter().enumerate() {
+            if set.future_mask[i * f + last] == 0.0 {
+                continue;
+            }
+            let mean = prediction.mixture_mean(b)[last];
+            let truth = &set.future[(i * f + last) * 3..][..2];
+            let (dx, dy) = (f64::from(mean[0] - truth[0]), f64::from(mean[1] - truth[1]));
+            sum += dx * dx + dy * dy;
+            count += 1;
+        }
+    }
+    Ok((sum / count.max(1) as f64).sqrt())
 }
 
 /// One optimisation step on a batch; returns the loss.
@@ -208,6 +250,7 @@ pub fn train(
         Phase::Mse
     };
     let weights = dir.join(super::predictor::WEIGHTS_FILE);
+    let rmse_samples = crate::dataset::evenly(validation.clone(), cfg.validation_rmse_samples);
     for e in state.epochs.len()..total_epochs {
         let phase = phase_of(predictor, e);
         optimizer.set_learning_rate(cfg.learning_rate_of(e));
@@ -249,18 +292,20 @@ pub fn train(
             train_loss: sum / seen.max(1) as f64,
             validation_loss,
             samples_per_s,
+            validation_rmse_m: Some(final_step_rmse(predictor, set, &rmse_samples)?),
         };
-        // A best epoch of another phase (a resumed run with a longer schedule) does not count.
-        let best_so_far = state.best.filter(|(epoch, _)| {
-            state
-                .epochs
-                .get(epoch - 1)
-                .is_some_and(|r| r.phase == final_phase)
-        });
-        let kept =
-            phase == final_phase && best_so_far.is_none_or(|(_, best)| validation_loss < best);
+        // The best earlier epoch of the last phase by the configured figure (an epoch of the
+        // other phase, as when a resumed run lengthens the schedule, does not count).
+        let best_so_far = state
+            .epochs
+            .iter()
+            .filter(|r| r.phase == final_phase)
+            .filter_map(|r| r.score(cfg.keep_by))
+            .min_by(f64::total_cmp);
+        let score = report.score(cfg.keep_by).unwrap_or(f64::INFINITY);
+        let kept = phase == final_phase && best_so_far.is_none_or(|best| score < best);
         if kept {
-            state.best = Some((e + 1, validation_loss));
+            state.best = Some((e + 1, score));
             predictor.save_weights(&weights)?;
         }
         state.epochs.push(report.clone());

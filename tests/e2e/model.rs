@@ -70,6 +70,8 @@ fn anchors_train_and_eval_run_end_to_end() {
         "--max-samples-per-epoch",
         "384",
         "--resume",
+        "--keep-by",
+        "validation-rmse",
         "--out",
         model.to_str().unwrap(),
     ]);
@@ -84,6 +86,10 @@ fn anchors_train_and_eval_run_end_to_end() {
         serde_json::from_str(&std::fs::read_to_string(model.join("metrics.json")).unwrap())
             .unwrap();
     assert_eq!(metrics["epochs"].as_array().unwrap().len(), 3, "{metrics}");
+    assert!(
+        metrics["epochs"][2]["validation_rmse_m"].as_f64().unwrap() > 0.0,
+        "{metrics}"
+    );
     let figures = dir.path().join("eval.json");
     let eval = |extra: &[&str]| {
         let mut args = vec![
