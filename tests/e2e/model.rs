@@ -24,21 +24,27 @@ fn anchors_train_and_eval_run_end_to_end() {
     assert!(std::fs::read(&png).unwrap().starts_with(b"\x89PNG"));
 
     let model = dir.path().join("3d-a");
-    let stdout = run_ok(&[
-        "train",
-        "--data",
-        &data,
-        "--variant",
-        "3d-a",
-        "--mse-epochs",
-        "1",
-        "--nll-epochs",
-        "1",
-        "--max-samples-per-epoch",
-        "384",
-        "--out",
-        model.to_str().unwrap(),
-    ]);
+    // 1 MSE epoch and `nll` NLL epochs of 384 samples, then `extra`.
+    let train = |nll: &str, extra: &[&str]| {
+        let mut args = vec![
+            "train",
+            "--data",
+            &data,
+            "--variant",
+            "3d-a",
+            "--mse-epochs",
+            "1",
+            "--nll-epochs",
+            nll,
+            "--max-samples-per-epoch",
+            "384",
+            "--out",
+            model.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        run_ok(&args)
+    };
+    let stdout = train("1", &[]);
     assert!(stdout.contains("trained 3D-A"), "{stdout}");
     for file in [
         "model.safetensors",
@@ -57,24 +63,7 @@ fn anchors_train_and_eval_run_end_to_end() {
         "{command}"
     );
     // One more NLL epoch from the checkpoint: the epochs go on, both commands are kept.
-    run_ok(&[
-        "train",
-        "--data",
-        &data,
-        "--variant",
-        "3d-a",
-        "--mse-epochs",
-        "1",
-        "--nll-epochs",
-        "2",
-        "--max-samples-per-epoch",
-        "384",
-        "--resume",
-        "--keep-by",
-        "validation-rmse",
-        "--out",
-        model.to_str().unwrap(),
-    ]);
+    train("2", &["--resume", "--keep-by", "validation-rmse"]);
     let commands = std::fs::read_to_string(model.join("command.txt")).unwrap();
     let lines: Vec<&str> = commands.lines().collect();
     assert_eq!(lines.len(), 2, "{commands}");
