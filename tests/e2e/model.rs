@@ -1,6 +1,6 @@
 //! `roundview anchors`, `train`, `eval` on a short simulated dataset.
 
-use crate::util::{run_err, run_ok, short_dataset};
+use crate::util::{run_err, run_ok, short_dataset, train_quick};
 
 #[test]
 fn anchors_train_and_eval_run_end_to_end() {
@@ -24,26 +24,7 @@ fn anchors_train_and_eval_run_end_to_end() {
     assert!(std::fs::read(&png).unwrap().starts_with(b"\x89PNG"));
 
     let model = dir.path().join("3d-a");
-    // 1 MSE epoch and `nll` NLL epochs of 384 samples, then `extra`.
-    let train = |nll: &str, extra: &[&str]| {
-        let mut args = vec![
-            "train",
-            "--data",
-            &data,
-            "--variant",
-            "3d-a",
-            "--mse-epochs",
-            "1",
-            "--nll-epochs",
-            nll,
-            "--max-samples-per-epoch",
-            "384",
-            "--out",
-            model.to_str().unwrap(),
-        ];
-        args.extend_from_slice(extra);
-        run_ok(&args)
-    };
+    let train = |nll: &str, extra: &[&str]| train_quick(&data, &model, nll, "384", extra);
     let stdout = train("1", &[]);
     assert!(stdout.contains("trained 3D-A"), "{stdout}");
     for file in [

@@ -7,7 +7,7 @@ use std::sync::OnceLock;
 use serde_json::Value;
 
 use crate::clients::{python, script};
-use crate::util::{run_err, run_ok, short_dataset};
+use crate::util::{run_err, run_ok, short_dataset, train_quick};
 
 /// A quickly trained 3D-A model and the short recording as MCAP, made once.
 fn fixtures() -> &'static (PathBuf, PathBuf, tempfile::TempDir) {
@@ -16,21 +16,7 @@ fn fixtures() -> &'static (PathBuf, PathBuf, tempfile::TempDir) {
         let dir = tempfile::tempdir().unwrap();
         let data = short_dataset().to_str().unwrap().to_string();
         let model = dir.path().join("model");
-        run_ok(&[
-            "train",
-            "--data",
-            &data,
-            "--variant",
-            "3d-a",
-            "--mse-epochs",
-            "1",
-            "--nll-epochs",
-            "1",
-            "--max-samples-per-epoch",
-            "256",
-            "--out",
-            model.to_str().unwrap(),
-        ]);
+        train_quick(&data, &model, "1", "256", &[]);
         let mcap = dir.path().join("02.mcap");
         run_ok(&["convert", &data, "-o", mcap.to_str().unwrap()]);
         (model, mcap, dir)

@@ -100,3 +100,25 @@ pub fn copy_of_short_dataset() -> tempfile::TempDir {
     }
     copy
 }
+
+/// Trains a quick 3D-A model on `data` into `out`: 1 MSE epoch and `nll` NLL epochs of
+/// `samples` samples each, then the `extra` arguments; returns stdout.
+pub fn train_quick(data: &str, out: &Path, nll: &str, samples: &str, extra: &[&str]) -> String {
+    let mut args = vec![
+        "train",
+        "--data",
+        data,
+        "--variant",
+        "3d-a",
+        "--mse-epochs",
+        "1",
+        "--nll-epochs",
+        nll,
+        "--max-samples-per-epoch",
+        samples,
+        "--out",
+        out.to_str().expect("UTF-8 path"),
+    ];
+    args.extend_from_slice(extra);
+    run_ok(&args)
+}
