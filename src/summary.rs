@@ -46,6 +46,23 @@ pub struct RecordingSummary {
     /// Pairs of road users, one of them a vehicle, whose bounding boxes overlap in at least
     /// one frame (pedestrians walking in groups may touch each other).
     pub overlapping_pairs: usize,
+    /// Those pairs, by the frame they first touch.
+    pub overlaps: Vec<Overlap>,
+}
+
+/// Two road users, one of them a vehicle, whose bounding boxes overlap.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Overlap {
+    /// The two tracks (the lower id first).
+    pub track_ids: [u32; 2],
+    /// Their classes.
+    pub classes: [AgentClass; 2],
+    /// The first frame in which their boxes overlap.
+    pub first_frame: u32,
+    /// In how many frames they overlap.
+    pub frames: usize,
+    /// Their centres (x, y) in the first frame, m.
+    pub positions_m: [[f64; 2]; 2],
 }
 
 /// Median speeds by area, m/s (NaN where no row is there).
@@ -137,6 +154,7 @@ pub fn summarize(
         }
     }
     let vehicle_rows: usize = acceleration.iter().sum();
+    let overlaps = overlaps(recording);
     RecordingSummary {
         recording_id: recording.meta.recording_id,
         location_id: recording.meta.location_id,
@@ -168,7 +186,8 @@ pub fn summarize(
         incomplete_routes: incomplete,
         median_track_duration_s: median(&mut durations),
         hard_acceleration_share: hard as f64 / vehicle_rows.max(1) as f64,
-        overlapping_pairs: overlapping_pairs(recording),
+        overlapping_pairs: overlaps.len(),
+        overlaps,
     }
 }
 
@@ -184,26 +203,74 @@ fn outline(recording: &Recording, row: usize) -> Outline {
     )
 }
 
-/// Counts the pairs of tracks whose boxes overlap in some frame.
-fn overlapping_pairs(recording: &Recording) -> usize {
+/// The pairs of tracks whose boxes overlap in some frame (not two pedestrians), by the frame
+/// they first touch.
+pub fn overlaps(recording: &Recording) -> Vec<Overlap> {
     let t = &recording.tracks;
     let mut by_frame: Vec<(u32, usize)> = (0..t.len()).map(|row| (t.frame[row], row)).collect();
     by_frame.sort_unstable();
-    let mut pairs = std::collections::BTreeSet::new();
+    let mut pairs: BTreeMap<(u32, u32), Overlap> = BTreeMap::new();
     for group in by_frame.chunk_by(|a, b| a.0 == b.0) {
-        for (i, &(_, a)) in group.iter().enumerate() {
+        for (i, &(frame, a)) in group.iter().enumerate() {
             for &(_, b) in &group[i + 1..] {
                 let class = |row: usize| recording.tracks_meta[t.track_id[row] as usize].class;
                 if class(a) == AgentClass::Pedestrian && class(b) == AgentClass::Pedestrian {
                     continue;
                 }
-                if outline(recording, a).overlaps(&outline(recording, b)) {
-                    pairs.insert((t.track_id[a], t.track_id[b]));
+                if !outline(recording, a).overlaps(&outline(recording, b)) {
+                    continue;
                 }
+                let (a, b) = if t.track_id[a] < t.track_id[b] {
+                    (a, b)
+                } else {
+                    (b, a)
+                };
+                pairs
+                    .entry((t.track_id[a], t.track_id[b]))
+                    .or_insert_with(|| Overlap {
+                        track_ids: [t.track_id[a], t.track_id[b]],
+                        classes: [class(a), class(b)],
+                        first_frame: frame,
+                        frames: 0,
+                        positions_m: [[t.x_m[a], t.y_m[a]], [t.x_m[b], t.y_m[b]]],
+                    })
+                    .frames += 1;
             }
         }
     }
-    pairs.len()
+    let mut list: Vec<Overlap> = pairs.into_values().collect();
+    list.sort_by_key(|o| (o.first_frame, o.track_ids));
+    list
+}
+
+/// The overlapping pairs as a table, a line each: first frame, frames, the two tracks with
+/// their classes and positions.
+pub fn overlaps_table(overlaps: &[Overlap]) -> String {
+    let mut out = format!(
+        "overlapping pairs (boxes that touch, one of them a vehicle): {}\n",
+        overlaps.len()
+    );
+    if !overlaps.is_empty() {
+        out.push_str(
+            "  first frame  frames  track (class) at x, y m        track (class) at x, y m\n",
+        );
+    }
+    for o in overlaps {
+        let side = |k: usize| {
+            format!(
+                "{} ({}) at {:.1}, {:.1}",
+                o.track_ids[k], o.classes[k], o.positions_m[k][0], o.positions_m[k][1]
+            )
+        };
+        out.push_str(&format!(
+            "  {:>11}  {:>6}  {:<30} {}\n",
+            o.first_frame,
+            o.frames,
+            side(0),
+            side(1)
+        ));
+    }
+    out
 }
 
 impl fmt::Display for RecordingSummary {
@@ -283,5 +350,74 @@ impl fmt::Display for RecordingSummary {
             "  vehicle tracks with entry or exit out of view: {}",
             self.incomplete_routes
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::round::{RecordingMeta, TrackMeta, Tracks};
+
+    /// Two cars 4.5 m long on one line: car 0 stands at x = 70 m, car 1 comes from 80 m, is
+    /// 3 and 1 m from it in frames 2 and 3 (overlapping), then jumps away.
+    fn two_cars() -> Recording {
+        let meta = RecordingMeta {
+            recording_id: 7,
+            location_id: 0,
+            frame_rate_hz: 25.0,
+            speed_limit_mps: 13.8889,
+            weekday: "monday".into(),
+            start_time_h: 9,
+            duration_s: 0.2,
+            num_tracks: 2,
+            num_vehicles: 2,
+            num_vrus: 0,
+            lat_location_deg: 50.765839,
+            lon_location_deg: 6.090638,
+            x_utm_origin_m: 294176.5,
+            y_utm_origin_m: 5628130.8,
+            ortho_px_to_meter: 0.0101362,
+        };
+        let car = |track_id| TrackMeta {
+            track_id,
+            initial_frame: 0,
+            final_frame: 4,
+            num_frames: 5,
+            width_m: 1.8,
+            length_m: 4.5,
+            class: AgentClass::Car,
+        };
+        let mut tracks = Tracks::default();
+        for (track, xs) in [(0u32, [70.0; 5]), (1, [80.0, 76.0, 73.0, 71.0, 78.0])] {
+            for (frame, x) in xs.into_iter().enumerate() {
+                tracks.track_id.push(track);
+                tracks.frame.push(frame as u32);
+                tracks.track_lifetime.push(frame as u32);
+                let values = [
+                    x, -60.0, 0.0, 1.8, 4.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+                ];
+                for (column, value) in tracks.float_columns_mut().into_iter().zip(values) {
+                    column.push(value);
+                }
+            }
+        }
+        Recording::from_parts(meta, vec![car(0), car(1)], tracks, Vec::new())
+    }
+
+    #[test]
+    fn an_overlap_is_listed_with_its_first_frame_duration_and_positions() {
+        let list = overlaps(&two_cars());
+        assert_eq!(
+            list,
+            vec![Overlap {
+                track_ids: [0, 1],
+                classes: [AgentClass::Car, AgentClass::Car],
+                first_frame: 2,
+                frames: 2,
+                positions_m: [[70.0, -60.0], [73.0, -60.0]],
+            }]
+        );
+        let table = overlaps_table(&list);
+        assert!(table.contains("0 (car) at 70.0, -60.0"), "{table}");
     }
 }

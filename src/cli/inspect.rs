@@ -7,7 +7,7 @@ use clap::Args;
 
 use crate::config::MethodConfig;
 use crate::round::resolve_recordings;
-use crate::summary::summarize;
+use crate::summary::{overlaps_table, summarize};
 
 /// Arguments of `roundview inspect`.
 #[derive(Debug, Args)]
@@ -23,6 +23,9 @@ pub struct InspectArgs {
     /// Print JSON instead of text.
     #[arg(long)]
     pub json: bool,
+    /// Also list the pairs of road users whose boxes overlap (always in the JSON).
+    #[arg(long)]
+    pub overlaps: bool,
 }
 
 /// Runs `roundview inspect`.
@@ -37,6 +40,9 @@ pub fn run(args: InspectArgs) -> anyhow::Result<()> {
         let summary = summarize(&recording, &site, method.acceleration_threshold_mps2);
         if !args.json {
             super::print(&summary.to_string())?;
+            if args.overlaps {
+                super::print(&overlaps_table(&summary.overlaps))?;
+            }
         }
         summaries.push(summary);
     }

@@ -22,6 +22,18 @@ fn inspect_prints_the_summary_of_a_recording() {
 }
 
 #[test]
+fn inspect_lists_the_overlapping_pairs_on_request() {
+    let data = short_dataset().to_str().unwrap().to_string();
+    let stdout = run_ok(&["inspect", "--overlaps", &data]);
+    let json: Value = serde_json::from_str(&run_ok(&["inspect", "--json", &data])).unwrap();
+    let count = json[0]["overlapping_pairs"].as_u64().unwrap();
+    assert_eq!(json[0]["overlaps"].as_array().unwrap().len() as u64, count);
+    let line = format!("overlapping pairs (boxes that touch, one of them a vehicle): {count}");
+    assert!(stdout.contains(&line), "{stdout}");
+    assert!(!run_ok(&["inspect", &data]).contains(&line));
+}
+
+#[test]
 fn inspect_takes_a_single_file_of_a_recording() {
     let file = short_dataset().join("data/02_tracks.csv");
     let stdout = run_ok(&["inspect", file.to_str().unwrap()]);
