@@ -356,28 +356,12 @@ impl fmt::Display for RecordingSummary {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::round::{RecordingMeta, TrackMeta, Tracks};
+    use crate::round::{TrackMeta, Tracks};
 
     /// Two cars 4.5 m long on one line: car 0 stands at x = 70 m, car 1 comes from 80 m, is
     /// 3 and 1 m from it in frames 2 and 3 (overlapping), then jumps away.
     fn two_cars() -> Recording {
-        let meta = RecordingMeta {
-            recording_id: 7,
-            location_id: 0,
-            frame_rate_hz: 25.0,
-            speed_limit_mps: 13.8889,
-            weekday: "monday".into(),
-            start_time_h: 9,
-            duration_s: 0.2,
-            num_tracks: 2,
-            num_vehicles: 2,
-            num_vrus: 0,
-            lat_location_deg: 50.765839,
-            lon_location_deg: 6.090638,
-            x_utm_origin_m: 294176.5,
-            y_utm_origin_m: 5628130.8,
-            ortho_px_to_meter: 0.0101362,
-        };
+        let meta = crate::round::tests::hand_made_meta(2, 0);
         let car = |track_id| TrackMeta {
             track_id,
             initial_frame: 0,

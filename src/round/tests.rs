@@ -5,8 +5,9 @@ use std::path::Path;
 
 use super::*;
 
-fn tiny_recording() -> Recording {
-    let meta = RecordingMeta {
+/// The metadata of a hand-made recording 07 of 0.2 s at Neuweiler with these tracks.
+pub(crate) fn hand_made_meta(num_vehicles: u32, num_vrus: u32) -> RecordingMeta {
+    RecordingMeta {
         recording_id: 7,
         location_id: 0,
         frame_rate_hz: 25.0,
@@ -14,15 +15,19 @@ fn tiny_recording() -> Recording {
         weekday: "monday".into(),
         start_time_h: 9,
         duration_s: 0.2,
-        num_tracks: 2,
-        num_vehicles: 1,
-        num_vrus: 1,
+        num_tracks: num_vehicles + num_vrus,
+        num_vehicles,
+        num_vrus,
         lat_location_deg: 50.765839,
         lon_location_deg: 6.090638,
         x_utm_origin_m: 294176.5,
         y_utm_origin_m: 5628130.8,
         ortho_px_to_meter: 0.0101362,
-    };
+    }
+}
+
+fn tiny_recording() -> Recording {
+    let meta = hand_made_meta(1, 1);
     let tracks_meta = vec![
         TrackMeta {
             track_id: 0,
