@@ -126,6 +126,28 @@ pub struct SynthConfig {
     /// Length of road simulated before the view's edge on every arm, in m: drivers come into
     /// view at the speed they chose out of it, and queues can reach beyond the view.
     pub upstream_m: f64,
+    /// Every road user also checks the box it will sweep along its path against every
+    /// other's, both going on at their speeds (a body met at an angle: entering across a
+    /// ring lane, changing lanes, walking into a standing car), this far ahead in s.
+    pub conflict_horizon_s: f64,
+    /// The speed a standing road user assumes for itself in that check (it is about to
+    /// move off), in m/s.
+    pub conflict_min_speed_mps: f64,
+    /// The margin by which its box is grown for that check, in m.
+    pub conflict_margin_m: f64,
+    /// The same margin around a pedestrian, in m.
+    pub conflict_pedestrian_margin_m: f64,
+    /// Vehicles at least this long (m) sweep wide when they turn: a driver about to enter
+    /// waits short of its yield line while one leaves the ring at its arm ...
+    pub long_vehicle_m: f64,
+    /// ... checking this much of the long vehicle's path ahead, in m ...
+    pub long_vehicle_sweep_m: f64,
+    /// ... with its own box grown by this margin, in m (more than the conflict margin, so
+    /// that the long vehicle's own check finds the way clear).
+    pub long_vehicle_margin_m: f64,
+    /// A pedestrian at the kerb waits while a vehicle's box stands or will be within this
+    /// distance of the crossing it walks, in m (within its critical gap).
+    pub crossing_margin_m: f64,
     /// A simulation in which every vehicle in the ring has stood still this long, in s, has
     /// gridlocked: `synth` stops with an error instead of writing a recording of it.
     pub gridlock_s: f64,
@@ -161,6 +183,14 @@ impl Default for SynthConfig {
             upstream_m: 80.0,
             wheelbase_share: 0.6,
             lane_change_lookout_m: 2.0,
+            conflict_horizon_s: 2.0,
+            conflict_min_speed_mps: 1.0,
+            conflict_margin_m: 0.3,
+            conflict_pedestrian_margin_m: 1.0,
+            crossing_margin_m: 0.5,
+            long_vehicle_m: 7.0,
+            long_vehicle_sweep_m: 30.0,
+            long_vehicle_margin_m: 1.0,
             gridlock_s: 60.0,
             idm: IdmConfig::default(),
         }
@@ -199,6 +229,17 @@ impl SynthConfig {
         for (name, value) in [
             ("upstream_m", self.upstream_m),
             ("lane_change_lookout_m", self.lane_change_lookout_m),
+            ("conflict_horizon_s", self.conflict_horizon_s),
+            ("conflict_min_speed_mps", self.conflict_min_speed_mps),
+            ("conflict_margin_m", self.conflict_margin_m),
+            (
+                "conflict_pedestrian_margin_m",
+                self.conflict_pedestrian_margin_m,
+            ),
+            ("crossing_margin_m", self.crossing_margin_m),
+            ("long_vehicle_m", self.long_vehicle_m),
+            ("long_vehicle_sweep_m", self.long_vehicle_sweep_m),
+            ("long_vehicle_margin_m", self.long_vehicle_margin_m),
         ] {
             if !(value.is_finite() && value >= 0.0) {
                 return Err(format!(

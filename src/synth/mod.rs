@@ -188,12 +188,24 @@ mod tests {
     }
 
     #[test]
+    fn road_users_of_training_recording_05_never_touch() {
+        // Seed 1005 (training recording 05) had four touching pairs before drivers checked
+        // the box they sweep against everyone else's: an entry into the inner ring lane
+        // meeting a circulating car, lane changes, a car cutting into an entry queue.
+        let recording = test_recording(900.0, 90.0, 1005);
+        let overlaps = crate::summary::overlaps(&recording);
+        assert!(overlaps.is_empty(), "{overlaps:?}");
+    }
+
+    #[test]
     fn a_gridlock_is_an_error_not_a_recording() {
-        // Long bodies drawn along their path's tangent (no wheelbase) lock seed 1023 up.
+        // Drivers waiting for a long vehicle to swing out of the W exit with no more room
+        // than its own check wants: it waits for them, they for the ring, the ring for it
+        // (seed 1010 locks up after some 260 s).
         let config = SynthConfig {
-            duration_s: 900.0,
-            seed: 1023,
-            wheelbase_share: 0.0,
+            duration_s: 300.0,
+            seed: 1010,
+            long_vehicle_margin_m: 0.3,
             ..SynthConfig::default()
         };
         match simulate(&Site::neuweiler(), &config) {

@@ -7,9 +7,15 @@ use rand_distr::{Distribution, Exp, LogNormal, Normal};
 
 use super::config::SynthConfig;
 use super::path::{Path, Pose, STEP_M};
+
+/// Time step of the conflict check between two boxes, in s.
+const CONFLICT_STEP_S: f64 = 0.2;
+
+/// Arc-length step of the corridor a pedestrian checks before crossing, in m.
+const CORRIDOR_STEP_M: f64 = 0.5;
 use super::routes::{Merge, Network, Stream, Turn};
 use crate::round::AgentClass;
-use crate::site::Site;
+use crate::site::{Outline, Site};
 
 /// One recorded row of a road user (RounD's tracks columns after trackLifetime).
 #[derive(Debug, Clone, Copy)]
@@ -467,7 +473,7 @@ impl<'a> Simulation<'a> {
             let mut spawned = false;
             for mut vehicle in std::mem::take(&mut self.pending[arm]) {
                 let path = self.path(vehicle.kind);
-                let leader = self.leader_on(path, 0.0, &vehicle, None, 60.0);
+                let leader = self.leader_on(path, 0.0, &vehicle, &[], 60.0);
                 let needed = vehicle.driver.jam_m + 1.0;
                 let clear = leader.as_ref().is_none_or(|l| l.gap_m > needed);
                 let pending_ahead = !kept.is_empty();
@@ -493,23 +499,30 @@ impl<'a> Simulation<'a> {
         }
     }
 
-    /// Where an agent's body is: between its axles on its path (see [`Path::body_pose`]).
-    fn body_pose(&self, agent: &Agent) -> Pose {
-        let half_wheelbase_m = if agent.class.is_vru() {
+    /// Half the distance between an agent's axles (0 for pedestrians and bicycles).
+    fn half_wheelbase_m(&self, agent: &Agent) -> f64 {
+        if agent.class.is_vru() {
             0.0
         } else {
             self.cfg.wheelbase_share * agent.length_m / 2.0
-        };
-        self.path(agent.kind).body_pose(agent.s_m, half_wheelbase_m)
+        }
     }
 
-    fn position(&self, agent: &Agent) -> (f64, f64, f64) {
-        let pose = self.body_pose(agent);
+    /// Where an agent's body is: between its axles on its path (see [`Path::body_pose`]).
+    fn body_pose(&self, agent: &Agent) -> Pose {
+        self.path(agent.kind)
+            .body_pose(agent.s_m, self.half_wheelbase_m(agent))
+    }
+
+    /// The recorded pose (centre and heading) of `agent` were it at `s_m` on `path`: its body
+    /// between the axles, moved sideways by its lane offset and wander there.
+    fn position_on(&self, path: &Path, agent: &Agent, s_m: f64) -> (f64, f64, f64) {
+        let pose = path.body_pose(s_m, self.half_wheelbase_m(agent));
         let offset = agent.lateral_offset_m
             + agent
                 .wander
                 .iter()
-                .map(|(a, k, p)| a * (k * agent.s_m + p).sin())
+                .map(|(a, k, p)| a * (k * s_m + p).sin())
                 .sum::<f64>();
         let (s, c) = pose.heading_rad.sin_cos();
         (
@@ -519,13 +532,75 @@ impl<'a> Simulation<'a> {
         )
     }
 
-    /// The nearest road user ahead of `me` (at `s_m` on `path`) within `range_m`.
+    fn position(&self, agent: &Agent) -> (f64, f64, f64) {
+        self.position_on(self.path(agent.kind), agent, agent.s_m)
+    }
+
+    /// The box of `agent` were it at `s_m` on `path`.
+    fn outline_on(&self, path: &Path, agent: &Agent, s_m: f64) -> Outline {
+        let (x, y, heading) = self.position_on(path, agent, s_m);
+        Outline::new(x, y, heading, agent.length_m, agent.width_m)
+    }
+
+    /// When `me`, going on along `path` from `s_m` at its speed, first touches `other`
+    /// (going on along its own when `other_moves`, else where it is): the time step of the
+    /// first contact within the configured horizon (0: they touch now) and how far `me` can
+    /// move before it. Boxes are grown by the configured margin (a wider one around
+    /// pedestrians).
+    fn first_contact(
+        &self,
+        path: &Path,
+        s_m: f64,
+        me: &Agent,
+        other: &Agent,
+        other_moves: bool,
+    ) -> Option<(usize, f64)> {
+        let cfg = self.cfg;
+        let v = me.v_mps.max(cfg.conflict_min_speed_mps);
+        let margin_m = if other.class == AgentClass::Pedestrian {
+            cfg.conflict_pedestrian_margin_m
+        } else {
+            cfg.conflict_margin_m
+        };
+        let other_path = self.path(other.kind);
+        let steps = (cfg.conflict_horizon_s / CONFLICT_STEP_S).ceil() as usize;
+        let mut free_m = 0.0;
+        for k in 0..=steps {
+            let t = k as f64 * CONFLICT_STEP_S;
+            let d = (v * t).min(path.length_m() - s_m);
+            let mine = self.outline_on(path, me, s_m + d).inflated(margin_m);
+            let s_other = if other_moves {
+                (other.s_m + other.v_mps * t).min(other_path.length_m())
+            } else {
+                other.s_m
+            };
+            if mine.overlaps(&self.outline_on(other_path, other, s_other)) {
+                return Some((k, free_m));
+            }
+            free_m = d;
+        }
+        None
+    }
+
+    /// How far `me` can move along `path` from `s_m` before it touches `other`, both going
+    /// on (see [`Self::first_contact`]): the conflicts that a projection onto the path
+    /// misses (a body met at an angle: entering across a ring lane, changing lanes, walking
+    /// into a standing car). None when they do not meet, or when they are already that
+    /// close (side by side: braking changes nothing).
+    fn conflict_gap_m(&self, path: &Path, s_m: f64, me: &Agent, other: &Agent) -> Option<f64> {
+        self.first_contact(path, s_m, me, other, true)
+            .filter(|(k, _)| *k > 0)
+            .map(|(_, free_m)| free_m)
+    }
+
+    /// The nearest road user ahead of `me` (at `s_m` on `path`) within `range_m`, not
+    /// counting the agents in `skip`.
     fn leader_on(
         &self,
         path: &Path,
         s_m: f64,
         me: &Agent,
-        me_index: Option<usize>,
+        skip: &[Option<usize>],
         range_m: f64,
     ) -> Option<Leader> {
         let pose = path.pose_at(s_m);
@@ -545,7 +620,7 @@ impl<'a> Simulation<'a> {
         };
         let mut best: Option<Leader> = None;
         for (j, other) in self.agents.iter().enumerate() {
-            if Some(j) == me_index || other.done {
+            if skip.contains(&Some(j)) || other.done {
                 continue;
             }
             let other_pose = self.body_pose(other);
@@ -564,9 +639,6 @@ impl<'a> Simulation<'a> {
             let waiting = pedestrian && !other.committed;
             let (s_other, lateral) =
                 path.project(other_pose.x_m, other_pose.y_m, s_m, s_m + range_m + 5.0);
-            if s_other <= s_m {
-                continue;
-            }
             // The other's box seen from my path: its half extents across and along it.
             let relative = other_pose.heading_rad - path.pose_at(s_other).heading_rad;
             let (rs, rc) = relative.sin_cos();
@@ -581,12 +653,38 @@ impl<'a> Simulation<'a> {
             } else {
                 0.45 + lookout_m
             };
-            if lateral > me.width_m / 2.0 + across + margin {
+            let (gap, v) = if s_other > s_m && lateral <= me.width_m / 2.0 + across + margin {
+                // Along my path, or sooner where a body swings across it (a long one
+                // turning).
+                let along_m = s_other - s_m - me.length_m / 2.0 - along_extent;
+                let contact_m = if waiting || i_walk {
+                    None
+                } else {
+                    self.conflict_gap_m(path, s_m, me, other)
+                };
+                (
+                    contact_m.map_or(along_m, |c| c.min(along_m)),
+                    (other.v_mps * rc).max(0.0),
+                )
+            } else if waiting {
                 continue;
-            }
-            let gap = s_other - s_m - me.length_m / 2.0 - along_extent;
-            let along = rc;
-            let v = (other.v_mps * along).max(0.0);
+            } else if i_walk && other.v_mps > 0.5 {
+                // Moving vehicles yield to a pedestrian on the crossing, not the other way.
+                continue;
+            } else {
+                // Not in my lane ahead, but maybe in my way (met at an angle).
+                let reach_m = (me.length_m + other.length_m) / 2.0 + 2.0;
+                let travel_m = (me.v_mps.max(self.cfg.conflict_min_speed_mps) + other.v_mps)
+                    * self.cfg.conflict_horizon_s;
+                if dx.hypot(dy) > reach_m + travel_m {
+                    continue;
+                }
+                let Some(gap) = self.conflict_gap_m(path, s_m, me, other) else {
+                    continue;
+                };
+                let relative = other_pose.heading_rad - path.pose_at(s_m + gap).heading_rad;
+                (gap, (other.v_mps * relative.cos()).max(0.0))
+            };
             if best.as_ref().is_none_or(|b| gap < b.gap_m) {
                 best = Some(Leader {
                     gap_m: gap,
@@ -596,6 +694,54 @@ impl<'a> Simulation<'a> {
             }
         }
         best
+    }
+
+    /// How far a driver approaching its yield line may still move up before its box would
+    /// stand in the way of a long vehicle leaving the ring at this arm: the vehicle's body
+    /// sweeps wide through the exit's turn (the chord between its axles), and drivers
+    /// wait short of the line until it is through. None when no such vehicle comes, or when
+    /// the driver already stands in that way (moving up less changes nothing).
+    fn room_before_long_vehicle_m(&self, me: &Agent, route: usize, up_to_m: f64) -> Option<f64> {
+        let cfg = self.cfg;
+        let r = &self.net.routes[route];
+        let path = &r.path;
+        let mut swept = Vec::new();
+        for other in &self.agents {
+            let Kind::Vehicle { route: other_route } = other.kind else {
+                continue;
+            };
+            let o = &self.net.routes[other_route];
+            if other.length_m < cfg.long_vehicle_m
+                || o.exit_arm != r.entry_arm
+                || (other.s_m - o.ring_exit_s_m).abs() > cfg.long_vehicle_sweep_m
+                || !other.committed
+                || other.s_m > o.ring_exit_s_m + cfg.long_vehicle_sweep_m
+            {
+                continue;
+            }
+            let samples = (cfg.long_vehicle_sweep_m / CORRIDOR_STEP_M).ceil() as usize;
+            swept.extend((0..=samples).map(|k| {
+                let s = (other.s_m + k as f64 * CORRIDOR_STEP_M).min(o.path.length_m());
+                self.outline_on(&o.path, other, s)
+            }));
+        }
+        if swept.is_empty() {
+            return None;
+        }
+        let in_way = |d: f64| {
+            let mine = self
+                .outline_on(path, me, me.s_m + d)
+                .inflated(cfg.long_vehicle_margin_m);
+            swept.iter().any(|o| mine.overlaps(o))
+        };
+        if in_way(0.0) {
+            return None;
+        }
+        let steps = (up_to_m.max(0.0) / CORRIDOR_STEP_M).ceil() as usize;
+        (1..=steps)
+            .map(|k| k as f64 * CORRIDOR_STEP_M)
+            .find(|&d| in_way(d))
+            .map(|d| d - CORRIDOR_STEP_M)
     }
 
     /// Whether a vehicle waiting at its entry may enter now.
@@ -650,35 +796,45 @@ impl<'a> Simulation<'a> {
         true
     }
 
-    /// A pedestrian at the kerb crosses when no vehicle is on the crossing and none arrives
-    /// within the pedestrian's critical gap.
+    /// A pedestrian at the kerb crosses when no vehicle's box, going on along its path at
+    /// its speed for the pedestrian's critical gap, touches the corridor the pedestrian
+    /// walks in (its box along the crossing): none stands on it, none arrives on it soon.
     fn pedestrian_may_cross(&self, me: &Agent, crossing: usize) -> bool {
         let c = &self.net.crossings[crossing];
-        let a = c.path.pose_at(c.kerb_s_m);
-        let b = c.path.pose_at(c.far_kerb_s_m);
-        let (ux, uy) = (b.x_m - a.x_m, b.y_m - a.y_m);
-        let length = ux.hypot(uy).max(1e-6);
+        let margin_m = self.cfg.crossing_margin_m;
+        let walk_m = c.far_kerb_s_m - c.kerb_s_m;
+        let samples = (walk_m / CORRIDOR_STEP_M).ceil() as usize;
+        let corridor: Vec<Outline> = (0..=samples)
+            .map(|k| {
+                let s = (c.kerb_s_m + k as f64 * CORRIDOR_STEP_M).min(c.far_kerb_s_m);
+                self.outline_on(&c.path, me, s).inflated(margin_m)
+            })
+            .collect();
+        let [cx, cy] = c.center_m;
+        let corridor_reach_m = walk_m / 2.0 + me.length_m + margin_m + 2.0;
+        let steps = (me.driver.critical_gap_s / CONFLICT_STEP_S).ceil() as usize;
         for other in &self.agents {
-            if matches!(other.kind, Kind::Pedestrian { .. }) {
+            if matches!(other.kind, Kind::Pedestrian { .. }) || other.done {
                 continue;
             }
-            let pose = self.path(other.kind).pose_at(other.s_m);
-            let (px, py) = (pose.x_m - a.x_m, pose.y_m - a.y_m);
-            let along = ((px * ux + py * uy) / length).clamp(0.0, length);
-            let (cx, cy) = (a.x_m + ux / length * along, a.y_m + uy / length * along);
-            let (dx, dy) = (cx - pose.x_m, cy - pose.y_m);
-            let distance = dx.hypot(dy);
-            if distance < other.length_m / 2.0 + 1.0 {
-                return false;
-            }
-            let (hs, hc) = pose.heading_rad.sin_cos();
-            let approaching = dx * hc + dy * hs > 0.5 * distance;
-            if approaching
-                && other.v_mps > 0.5
-                && distance < 40.0
-                && distance / other.v_mps < me.driver.critical_gap_s
-            {
-                return false;
+            let path = self.path(other.kind);
+            for k in 0..=steps {
+                let t = k as f64 * CONFLICT_STEP_S;
+                let s = (other.s_m + other.v_mps * t).min(path.length_m());
+                let outline = self.outline_on(path, other, s);
+                if (outline.x_m - cx).hypot(outline.y_m - cy) > corridor_reach_m + outline.reach_m()
+                {
+                    if other.v_mps < 0.1 {
+                        break;
+                    }
+                    continue;
+                }
+                if corridor.iter().any(|o| o.overlaps(&outline)) {
+                    return false;
+                }
+                if other.v_mps < 0.1 {
+                    break;
+                }
             }
         }
         true
@@ -779,25 +935,24 @@ impl<'a> Simulation<'a> {
         (d.a_max * (free - interaction)).clamp(-idm.max_braking_mps2, d.a_max)
     }
 
+    /// The nearest road user ahead of agent `i` within its look-ahead, not counting `ignore`.
+    fn leader_of(&self, i: usize, ignore: Option<usize>) -> Option<Leader> {
+        let me = &self.agents[i];
+        let range_m = match me.kind {
+            Kind::Vehicle { .. } => {
+                (8.0 + me.v_mps * 3.5 + me.v_mps.powi(2) / (2.0 * me.driver.b_comf)).min(70.0)
+            }
+            Kind::Pedestrian { .. } => 4.0,
+        };
+        let skip = [Some(i), ignore];
+        self.leader_on(self.path(me.kind), me.s_m, me, &skip, range_m)
+    }
+
     fn advance(&mut self, dt: f64) {
         let n = self.agents.len();
-        let mut leaders: Vec<Option<Leader>> = Vec::with_capacity(n);
-        for i in 0..n {
-            let me = &self.agents[i];
-            let range =
-                (8.0 + me.v_mps * 3.5 + me.v_mps.powi(2) / (2.0 * me.driver.b_comf)).min(70.0);
-            let leader = match me.kind {
-                Kind::Vehicle { .. } => {
-                    self.leader_on(self.path(me.kind), me.s_m, me, Some(i), range)
-                }
-                Kind::Pedestrian { .. } => {
-                    self.leader_on(self.path(me.kind), me.s_m, me, Some(i), 4.0)
-                }
-            };
-            leaders.push(leader);
-        }
+        let mut leaders: Vec<Option<Leader>> = (0..n).map(|i| self.leader_of(i, None)).collect();
         // Two road users that each see the other ahead (crossing paths): the one further
-        // ahead goes on.
+        // ahead goes on, minding whoever else is ahead of it.
         for i in 0..n {
             let Some(j) = leaders[i].as_ref().and_then(|l| l.other) else {
                 continue;
@@ -809,11 +964,28 @@ impl<'a> Simulation<'a> {
                     let (s, c) = pb.heading_rad.sin_cos();
                     (pa.x_m - pb.x_m) * c + (pa.y_m - pb.y_m) * s
                 };
-                if ahead(i, j) > ahead(j, i) {
-                    leaders[i] = None;
+                // Whoever would run into the other where it is now waits. When both would
+                // (or neither): a pedestrian waits for a vehicle, a driver still to enter
+                // for one in the ring, else the one further ahead goes on.
+                let runs_into = |a: usize, b: usize| {
+                    let me = &self.agents[a];
+                    self.first_contact(self.path(me.kind), me.s_m, me, &self.agents[b], false)
+                        .is_some()
+                };
+                let (i_hits, j_hits) = (runs_into(i, j), runs_into(j, i));
+                let walks = |a: usize| self.agents[a].class == AgentClass::Pedestrian;
+                let entered = |a: usize| self.agents[a].committed;
+                let i_goes = if i_hits != j_hits {
+                    j_hits
+                } else if walks(i) != walks(j) {
+                    walks(j)
+                } else if entered(i) != entered(j) {
+                    entered(i)
                 } else {
-                    leaders[j] = None;
-                }
+                    ahead(i, j) > ahead(j, i)
+                };
+                let (goes, yields) = if i_goes { (i, j) } else { (j, i) };
+                leaders[goes] = self.leader_of(goes, Some(yields));
             }
         }
         let mut accelerations = Vec::with_capacity(n);
@@ -837,7 +1009,17 @@ impl<'a> Simulation<'a> {
                             other: None,
                         };
                         let braking_m = me.v_mps.powi(2) / (2.0 * me.driver.b_comf) + 4.0;
-                        if to_line < 2.0 + me.v_mps * 1.3 {
+                        let long_vehicle = (to_line < braking_m + 10.0)
+                            .then(|| self.room_before_long_vehicle_m(me, route, to_line + 2.0))
+                            .flatten()
+                            .map(|room_m| Leader {
+                                gap_m: room_m + me.driver.jam_m,
+                                v_mps: 0.0,
+                                other: None,
+                            });
+                        if long_vehicle.is_some() {
+                            stop_line = long_vehicle;
+                        } else if to_line < 2.0 + me.v_mps * 1.3 {
                             // At the line: enter now, or stop.
                             if self.gap_acceptable(me, route) {
                                 commit = true;

@@ -102,26 +102,27 @@ fn bad_synth_arguments_are_clear_errors() {
 
 #[test]
 fn a_gridlocked_simulation_exits_with_an_error_and_writes_nothing() {
-    // Seed 1023 locks up when long bodies are drawn along their path's tangent.
+    // Seed 1010 locks up when drivers leave a long vehicle turning out of the W exit no
+    // more room than its own check wants.
     let dir = tempfile::tempdir().unwrap();
-    let config = dir.path().join("tangent.toml");
-    std::fs::write(&config, "wheelbase_share = 0.0\n").unwrap();
+    let config = dir.path().join("tight.toml");
+    std::fs::write(&config, "long_vehicle_margin_m = 0.3\n").unwrap();
     let out = dir.path().join("out");
     let stderr = run_err(&[
         "synth",
         "--config",
         config.to_str().unwrap(),
         "--seed",
-        "1023",
+        "1010",
         "--minutes",
-        "15",
+        "5",
         "--recording-id",
         "23",
         "--out",
         out.to_str().unwrap(),
     ]);
     assert!(
-        stderr.contains("gridlocked") && stderr.contains("seed 1023"),
+        stderr.contains("gridlocked") && stderr.contains("seed 1010"),
         "{stderr}"
     );
     assert!(!out.join("data").join("23_tracks.csv").exists());
