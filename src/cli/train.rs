@@ -9,7 +9,7 @@ use crate::dataset::{Split, compute_anchors, evenly, samples_of};
 use crate::metrics::{evaluate_model, table};
 use crate::model::{
     CHECKPOINT_STATE, COMMAND_FILE, EpochReport, KeepBy, METRICS_FILE, Phase, Predictor,
-    PredictorConfig, TrainProgress, Variant, train,
+    PredictorConfig, TrainProgress, Variant, WEIGHTS_FILE, train,
 };
 
 /// Arguments of `roundview train`.
@@ -56,6 +56,11 @@ pub struct TrainArgs {
     /// Continue from the directory's checkpoint.
     #[arg(long)]
     pub resume: bool,
+    /// Start from the weights of this trained model directory instead of a random
+    /// initialisation (a warm start, e.g. on a regenerated training set); the schedule counts
+    /// from its first epoch. Its variant, sample conventions and layer sizes must match.
+    #[arg(long, conflicts_with = "resume")]
+    pub init_from: Option<PathBuf>,
     /// Evaluate the trained model on at most this many test samples, evenly spaced (0: all).
     #[arg(long, default_value_t = 20000)]
     pub eval_samples: usize,
@@ -178,6 +183,9 @@ pub fn run(args: TrainArgs, progress: bool) -> anyhow::Result<()> {
         None
     };
     let mut predictor = Predictor::new(config, anchors).context("failed to build the model")?;
+    if let Some(dir) = &args.init_from {
+        start_from(&mut predictor, dir)?;
+    }
     let resumed = args.resume && args.out.join(CHECKPOINT_STATE).is_file();
     let bar = super::progress_bar(progress, "training");
     let state = train(
@@ -211,13 +219,16 @@ pub fn run(args: TrainArgs, progress: bool) -> anyhow::Result<()> {
         &args.out.join(METRICS_FILE),
         (serde_json::to_string_pretty(&metrics)? + "\n").as_bytes(),
     )?;
-    // A resumed run adds its command to those that made the checkpoint it continued.
+    // A resumed or warm-started run adds its command to those that made the checkpoint it
+    // continued or the model it started from.
     let command: Vec<String> = std::env::args().collect();
-    let mut commands = if resumed {
-        std::fs::read_to_string(args.out.join(COMMAND_FILE)).unwrap_or_default()
-    } else {
-        String::new()
+    let earlier = match &args.init_from {
+        Some(dir) => Some(dir.as_path()),
+        None => resumed.then_some(args.out.as_path()),
     };
+    let mut commands = earlier
+        .and_then(|dir| std::fs::read_to_string(dir.join(COMMAND_FILE)).ok())
+        .unwrap_or_default();
     commands.push_str(&(command.join(" ") + "\n"));
     crate::round::write_atomically(&args.out.join(COMMAND_FILE), commands.as_bytes())?;
     super::print(&format!(
@@ -227,4 +238,28 @@ pub fn run(args: TrainArgs, progress: bool) -> anyhow::Result<()> {
         state.best.map(|b| b.0),
         table(&figures)
     ))
+}
+
+/// Loads the weights of the trained model in `dir` into `predictor` (a warm start), after
+/// checking that the two are the same network.
+fn start_from(predictor: &mut Predictor, dir: &std::path::Path) -> anyhow::Result<()> {
+    let source = Predictor::load(dir)
+        .with_context(|| format!("failed to load the model to start from, {}", dir.display()))?;
+    let (from, to) = (&source.config, &predictor.config);
+    if from.variant != to.variant || from.model != to.model || from.method != to.method {
+        anyhow::bail!(
+            "{}: a {} model{} cannot start the training of a {} model",
+            dir.display(),
+            from.variant.name(),
+            if from.variant == to.variant {
+                " with other layer sizes or sample conventions"
+            } else {
+                ""
+            },
+            to.variant.name()
+        );
+    }
+    predictor
+        .load_weights(&dir.join(WEIGHTS_FILE))
+        .with_context(|| format!("failed to load the weights of {}", dir.display()))
 }
