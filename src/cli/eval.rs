@@ -6,7 +6,10 @@ use anyhow::Context;
 use clap::Args;
 
 use crate::dataset::{Split, samples_of};
-use crate::metrics::{evaluate_baseline, evaluate_model, table};
+use crate::metrics::{
+    Figures, comparison_table, evaluate_baseline_per_sample, evaluate_model_per_sample,
+    paired_bootstrap, table,
+};
 use crate::model::{Baseline, Predictor};
 
 /// Arguments of `roundview eval`.
@@ -35,6 +38,13 @@ pub struct EvalArgs {
     /// that head's probabilities.
     #[arg(long)]
     pub heads: bool,
+    /// Compare two rows of the table (e.g. `3D-A-W,3D`; repeatable): their plain RMSE at
+    /// 1..4 s, the difference and its 95 % interval from a paired bootstrap over tracks.
+    #[arg(long, value_name = "A,B")]
+    pub compare: Vec<String>,
+    /// Resamples of that bootstrap.
+    #[arg(long, default_value_t = 1000)]
+    pub resamples: usize,
     /// Site file (default: the embedded Neuweiler site).
     #[arg(long)]
     pub site: Option<PathBuf>,
@@ -81,23 +91,75 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     if indices.is_empty() {
         anyhow::bail!("{}: no {split_name} samples", args.data.display());
     }
+    let pairs = args
+        .compare
+        .iter()
+        .map(|pair| match pair.split_once(',') {
+            Some((a, b)) if !a.is_empty() && !b.is_empty() => Ok((a.to_string(), b.to_string())),
+            _ => Err(anyhow::anyhow!(
+                "--compare {pair}: expected two row names separated by a comma, e.g. 3D-A-W,3D"
+            )),
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
     let step_s = method.downsample as f64 / 25.0;
-    let mut rows = Vec::new();
+    let mut evaluated = Vec::new();
     for predictor in &predictors {
-        rows.extend(evaluate_model(
+        evaluated.extend(evaluate_model_per_sample(
             predictor, &set, &indices, step_s, args.heads,
         )?);
     }
     for baseline in [Baseline::Cv, Baseline::Ctrv] {
-        rows.push(evaluate_baseline(&set, &indices, baseline, step_s));
+        evaluated.push(evaluate_baseline_per_sample(
+            &set, &indices, baseline, step_s,
+        ));
     }
+    let tracks: Vec<u64> = indices
+        .iter()
+        .map(|&i| {
+            let meta = &set.meta[i];
+            (u64::from(meta.recording_id) << 32) | u64::from(meta.track_id)
+        })
+        .collect();
+    let distinct_tracks = tracks
+        .iter()
+        .collect::<std::collections::HashSet<_>>()
+        .len();
+    let mut comparisons = String::new();
+    for (a, b) in &pairs {
+        let errors = |name: &str| {
+            evaluated
+                .iter()
+                .find(|(figures, _)| figures.name == name)
+                .map(|(_, errors)| errors)
+                .ok_or_else(|| {
+                    anyhow::anyhow!(
+                        "--compare: no row {name} in the table (rows: {})",
+                        evaluated
+                            .iter()
+                            .map(|(f, _)| f.name.as_str())
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    )
+                })
+        };
+        let differences = paired_bootstrap(errors(a)?, errors(b)?, &tracks, args.resamples, 0);
+        comparisons.push('\n');
+        comparisons.push_str(&comparison_table(
+            a,
+            b,
+            distinct_tracks,
+            args.resamples,
+            &differences,
+        ));
+    }
+    let rows: Vec<Figures> = evaluated.into_iter().map(|(figures, _)| figures).collect();
     if let Some(path) = &args.json {
         let json = serde_json::to_string_pretty(&rows)? + "\n";
         crate::round::write_atomically(path, json.as_bytes())
             .context("failed to write the JSON figures")?;
     }
     super::print(&format!(
-        "{} {split_name} samples\n{}",
+        "{} {split_name} samples\n{}{comparisons}",
         indices.len(),
         table(&rows)
     ))

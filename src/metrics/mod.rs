@@ -8,6 +8,10 @@ use serde::Serialize;
 
 use crate::model::Prediction;
 
+mod bootstrap;
+
+pub use bootstrap::{RmseDifference, comparison_table, paired_bootstrap};
+
 /// Step groups of the paper's 1/2/3/4 s figures (1-based, inclusive).
 pub const PAPER_GROUPS: [(usize, usize); 4] = [(1, 6), (7, 12), (13, 18), (19, 25)];
 /// Distance of a miss, m.
@@ -44,6 +48,10 @@ pub struct Figures {
     pub acceleration_accuracy: Option<f64>,
 }
 
+/// A row of the table with its position errors at 1..4 s per sample, in the order of the
+/// samples evaluated.
+pub type PerSample = (Figures, Vec<[f64; 4]>);
+
 /// Accumulates the errors of one predictor over samples.
 #[derive(Debug, Clone)]
 pub struct Accumulator {
@@ -67,6 +75,7 @@ pub struct Accumulator {
     location_hits: usize,
     acceleration_hits: usize,
     maneuver_samples: usize,
+    errors_at_m: Vec<[f64; 4]>,
 }
 
 /// The errors of one sample, also kept per sample by triage.
@@ -125,7 +134,14 @@ impl Accumulator {
             location_hits: 0,
             acceleration_hits: 0,
             maneuver_samples: 0,
+            errors_at_m: Vec::new(),
         }
+    }
+
+    /// The position error at 1..4 s of every sample added, in order (NaN where its future
+    /// ends earlier).
+    pub fn errors_at_m(&self) -> &[[f64; 4]] {
+        &self.errors_at_m
     }
 
     /// An empty accumulator with the same horizons and conventions, named `name`.
@@ -164,6 +180,7 @@ impl Accumulator {
                 self.horizon_count[h] += 1.0;
             }
         }
+        self.errors_at_m.push(error_at_m);
         if valid == 0 {
             SampleErrors {
                 ade_m: f64::NAN,
@@ -347,6 +364,23 @@ pub fn evaluate_model(
     step_s: f64,
     heads: bool,
 ) -> Result<Vec<Figures>, crate::model::ModelError> {
+    Ok(
+        evaluate_model_per_sample(predictor, set, indices, step_s, heads)?
+            .into_iter()
+            .map(|(figures, _)| figures)
+            .collect(),
+    )
+}
+
+/// [`evaluate_model`] with every row's position errors at 1..4 s per sample (in the order
+/// of `indices`), for paired comparisons ([`paired_bootstrap`]).
+pub fn evaluate_model_per_sample(
+    predictor: &crate::model::Predictor,
+    set: &crate::dataset::SampleSet,
+    indices: &[usize],
+    step_s: f64,
+    heads: bool,
+) -> Result<Vec<PerSample>, crate::model::ModelError> {
     let variant = predictor.config.variant;
     let steps = set.future_steps;
     let heading = variant.dims() == 3;
@@ -445,16 +479,16 @@ pub fn evaluate_model(
             }
         }
     }
-    let mut rows = match map {
-        Some(map) => vec![map.figures(), main.figures()],
-        None => vec![main.figures()],
-    };
-    rows.extend(true_mode.map(|t| t.figures()));
+    let mut rows: Vec<Accumulator> = map.into_iter().chain(std::iter::once(main)).collect();
+    rows.extend(true_mode);
     if let Some((with_acceleration, with_location)) = given {
-        rows.push(with_acceleration.figures());
-        rows.push(with_location.figures());
+        rows.push(with_acceleration);
+        rows.push(with_location);
     }
-    Ok(rows)
+    Ok(rows
+        .into_iter()
+        .map(|row| (row.figures(), row.errors_at_m))
+        .collect())
 }
 
 /// Figures of a physics baseline on the samples `indices`.
@@ -464,6 +498,16 @@ pub fn evaluate_baseline(
     baseline: crate::model::Baseline,
     step_s: f64,
 ) -> Figures {
+    evaluate_baseline_per_sample(set, indices, baseline, step_s).0
+}
+
+/// [`evaluate_baseline`] with the position errors at 1..4 s per sample.
+pub fn evaluate_baseline_per_sample(
+    set: &crate::dataset::SampleSet,
+    indices: &[usize],
+    baseline: crate::model::Baseline,
+    step_s: f64,
+) -> PerSample {
     let mut acc = Accumulator::new(baseline.name(), set.future_steps, step_s, true);
     for &i in indices {
         let (truth, mask) = truth_of(set, i);
@@ -474,7 +518,7 @@ pub fn evaluate_baseline(
             &mask,
         );
     }
-    acc.figures()
+    (acc.figures(), acc.errors_at_m)
 }
 
 /// The evaluation table as text: both conventions and the other figures.

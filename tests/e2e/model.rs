@@ -60,6 +60,36 @@ fn anchors_train_and_eval_run_end_to_end() {
         metrics["epochs"][2]["validation_rmse_m"].as_f64().unwrap() > 0.0,
         "{metrics}"
     );
+    // A warm start from the trained model: its commands come first; another variant's
+    // weights are refused, naming the directory.
+    let warm = dir.path().join("3d-a-warm");
+    let stdout = train_quick(
+        &data,
+        &warm,
+        "1",
+        "384",
+        &["--init-from", model.to_str().unwrap()],
+    );
+    assert!(stdout.contains("trained 3D-A"), "{stdout}");
+    let warm_commands = std::fs::read_to_string(warm.join("command.txt")).unwrap();
+    assert_eq!(warm_commands.lines().count(), 3, "{warm_commands}");
+    assert!(warm_commands.starts_with(&commands), "{warm_commands}");
+    let refused = run_err(&[
+        "train",
+        "--data",
+        &data,
+        "--variant",
+        "3d",
+        "--out",
+        dir.path().join("3d").to_str().unwrap(),
+        "--init-from",
+        model.to_str().unwrap(),
+    ]);
+    assert!(
+        refused.contains("3d-a") && refused.contains("cannot start the training of a 3D model"),
+        "{refused}"
+    );
+    let model_dir = model.to_str().unwrap();
     let figures = dir.path().join("eval.json");
     let eval = |extra: &[&str]| {
         let mut args = vec![
@@ -110,6 +140,50 @@ fn anchors_train_and_eval_run_end_to_end() {
         given > 0.0 && given.is_finite() && given != mixture,
         "{given} {mixture}"
     );
+
+    // --compare: the two rows' RMSE per horizon (the table's), their difference and its
+    // bootstrap interval, and the share of resamples in which the first is lower.
+    let stdout = eval(&["--compare", "3D-A-W,CV", "--resamples", "200"]);
+    let start = stdout
+        .find("3D-A-W - CV, plain RMSE (m), paired bootstrap over")
+        .unwrap_or_else(|| panic!("no comparison:\n{stdout}"));
+    let lines: Vec<&str> = stdout[start..].lines().skip(2).take(4).collect();
+    assert!(lines[3].trim_start().starts_with("4 s"), "{stdout}");
+    let cells: Vec<&str> = lines[3].split_whitespace().collect();
+    let (model, cv): (f64, f64) = (cells[2].parse().unwrap(), cells[3].parse().unwrap());
+    assert!(
+        (model - rows[1]["rmse_m"][3].as_f64().unwrap()).abs() < 5e-4,
+        "{stdout}"
+    );
+    let number = |cell: &str| -> f64 { cell.trim_matches(['[', ']', ',']).parse().unwrap() };
+    let (difference, low, high) = (number(cells[4]), number(cells[5]), number(cells[6]));
+    assert!((difference - (model - cv)).abs() < 2e-3, "{stdout}");
+    assert!(low <= difference && difference <= high, "{stdout}");
+    // An interval on one side of 0: the same predictor is lower in every resample.
+    let share = match (low > 0.0, high < 0.0) {
+        (true, _) => "0%",
+        (_, true) => "100%",
+        _ => cells[7],
+    };
+    assert_eq!(cells[7], share, "{stdout}");
+    let compare_err = |pair: &str| {
+        run_err(&[
+            "eval",
+            "--data",
+            &data,
+            "--models",
+            model_dir,
+            "--compare",
+            pair,
+        ])
+    };
+    let stderr = compare_err("3D-A-W,3D");
+    assert!(
+        stderr.contains("no row 3D") && stderr.contains("3D-A-P"),
+        "{stderr}"
+    );
+    let stderr = compare_err("3D-A-W");
+    assert!(stderr.contains("two row names"), "{stderr}");
 }
 
 #[test]
