@@ -7,7 +7,9 @@
 # validation loss was still falling after 3, 10 and 20 NLL epochs, and the lower rate at the
 # end helped 3D-A (validation loss -1.80 -> -1.95) while 3D's validation loss rose (its best
 # epoch stayed the 37th, though its later means are better); the best epoch on validation is
-# kept either way. About 50 to 60 minutes
+# kept either way. (The shipped models then had a second stage after the simulator's conflict
+# checks changed the traffic: a warm start, `train --init-from`, for 5 NLL epochs at 1e-4 on
+# the regenerated set; their command.txt lists both.) About 50 to 60 minutes
 # per model here with JOBS=2, which trains two variants side by side, one core each.
 # The test-split figures use 20,000 (per model) and 30,000 (the table) evenly spaced test samples.
 # usage: [VARIANTS="3d-a 3d-m 3d 2d"] [JOBS=1] [MSE_EPOCHS=5] [NLL_EPOCHS=40] [DECAY_EPOCHS=5] \
