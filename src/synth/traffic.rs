@@ -7,15 +7,16 @@ use rand_distr::{Distribution, Exp, LogNormal, Normal};
 
 use super::config::SynthConfig;
 use super::path::{Path, Pose, STEP_M};
+use super::routes::{Merge, Network, Stream, Turn};
+use crate::round::AgentClass;
+use crate::site::{Outline, Site};
 
 /// Time step of the conflict check between two boxes, in s.
 const CONFLICT_STEP_S: f64 = 0.2;
 
-/// Arc-length step of the corridor a pedestrian checks before crossing, in m.
+/// Arc-length step of the corridors swept by boxes (a pedestrian's crossing, a long
+/// vehicle's turn), in m.
 const CORRIDOR_STEP_M: f64 = 0.5;
-use super::routes::{Merge, Network, Stream, Turn};
-use crate::round::AgentClass;
-use crate::site::{Outline, Site};
 
 /// One recorded row of a road user (RounD's tracks columns after trackLifetime).
 #[derive(Debug, Clone, Copy)]
@@ -715,7 +716,6 @@ impl<'a> Simulation<'a> {
                 || o.exit_arm != r.entry_arm
                 || (other.s_m - o.ring_exit_s_m).abs() > cfg.long_vehicle_sweep_m
                 || !other.committed
-                || other.s_m > o.ring_exit_s_m + cfg.long_vehicle_sweep_m
             {
                 continue;
             }
@@ -951,8 +951,8 @@ impl<'a> Simulation<'a> {
     fn advance(&mut self, dt: f64) {
         let n = self.agents.len();
         let mut leaders: Vec<Option<Leader>> = (0..n).map(|i| self.leader_of(i, None)).collect();
-        // Two road users that each see the other ahead (crossing paths): the one further
-        // ahead goes on, minding whoever else is ahead of it.
+        // Two road users that each see the other ahead (crossing paths): one of them goes
+        // on (which, below), minding whoever else is ahead of it.
         for i in 0..n {
             let Some(j) = leaders[i].as_ref().and_then(|l| l.other) else {
                 continue;
