@@ -140,6 +140,9 @@ pub struct SynthConfig {
     /// Vehicles at least this long (m) sweep wide when they turn: a driver about to enter
     /// waits short of its yield line while one leaves the ring at its arm ...
     pub long_vehicle_m: f64,
+    /// ... if they are within this distance of the line, in m (the queue too: a long
+    /// vehicle's body sweeps over the first few places of the W entry's) ...
+    pub long_vehicle_queue_m: f64,
     /// ... checking this much of the long vehicle's path ahead, in m ...
     pub long_vehicle_sweep_m: f64,
     /// ... with its own box grown by this margin, in m (more than the conflict margin, so
@@ -189,6 +192,7 @@ impl Default for SynthConfig {
             conflict_pedestrian_margin_m: 1.0,
             crossing_margin_m: 0.5,
             long_vehicle_m: 7.0,
+            long_vehicle_queue_m: 25.0,
             long_vehicle_sweep_m: 30.0,
             long_vehicle_margin_m: 1.0,
             gridlock_s: 60.0,
@@ -238,6 +242,7 @@ impl SynthConfig {
             ),
             ("crossing_margin_m", self.crossing_margin_m),
             ("long_vehicle_m", self.long_vehicle_m),
+            ("long_vehicle_queue_m", self.long_vehicle_queue_m),
             ("long_vehicle_sweep_m", self.long_vehicle_sweep_m),
             ("long_vehicle_margin_m", self.long_vehicle_margin_m),
         ] {

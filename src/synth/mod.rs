@@ -199,13 +199,13 @@ mod tests {
 
     #[test]
     fn a_gridlock_is_an_error_not_a_recording() {
-        // Drivers waiting for a long vehicle to swing out of the W exit with no more room
-        // than its own check wants: it waits for them, they for the ring, the ring for it
-        // (seed 1010 locks up after some 260 s).
+        // Drivers waiting for a long vehicle to swing out of the W exit with no room to
+        // spare: it waits for them, they for the ring, the ring for it (seed 1008 locks up
+        // after some 395 s).
         let config = SynthConfig {
-            duration_s: 300.0,
-            seed: 1010,
-            long_vehicle_margin_m: 0.3,
+            duration_s: 420.0,
+            seed: 1008,
+            long_vehicle_margin_m: 0.0,
             ..SynthConfig::default()
         };
         match simulate(&Site::neuweiler(), &config) {

@@ -543,21 +543,26 @@ impl<'a> Simulation<'a> {
         Outline::new(x, y, heading, agent.length_m, agent.width_m)
     }
 
-    /// When `me`, going on along `path` from `s_m` at its speed, first touches `other`
-    /// (going on along its own when `other_moves`, else where it is): the time step of the
-    /// first contact within the configured horizon (0: they touch now) and how far `me` can
-    /// move before it. Boxes are grown by the configured margin (a wider one around
-    /// pedestrians).
+    /// When `me`, going on along `path` from `s_m`, first touches `other`: the time step of
+    /// the first contact within the configured horizon (0: they touch now) and how far `me`
+    /// can move before it. Looking ahead, both go on at their speeds, a standing `me` at the
+    /// speed of moving off; otherwise (`ahead` false: who would run into whom) `me` at its
+    /// speed and `other` where it is. Boxes are grown by the configured margin (a wider one
+    /// around pedestrians).
     fn first_contact(
         &self,
         path: &Path,
         s_m: f64,
         me: &Agent,
         other: &Agent,
-        other_moves: bool,
+        ahead: bool,
     ) -> Option<(usize, f64)> {
         let cfg = self.cfg;
-        let v = me.v_mps.max(cfg.conflict_min_speed_mps);
+        let v = if ahead {
+            me.v_mps.max(cfg.conflict_min_speed_mps)
+        } else {
+            me.v_mps
+        };
         let margin_m = if other.class == AgentClass::Pedestrian {
             cfg.conflict_pedestrian_margin_m
         } else {
@@ -570,7 +575,7 @@ impl<'a> Simulation<'a> {
             let t = k as f64 * CONFLICT_STEP_S;
             let d = (v * t).min(path.length_m() - s_m);
             let mine = self.outline_on(path, me, s_m + d).inflated(margin_m);
-            let s_other = if other_moves {
+            let s_other = if ahead {
                 (other.s_m + other.v_mps * t).min(other_path.length_m())
             } else {
                 other.s_m
@@ -1009,7 +1014,7 @@ impl<'a> Simulation<'a> {
                             other: None,
                         };
                         let braking_m = me.v_mps.powi(2) / (2.0 * me.driver.b_comf) + 4.0;
-                        let long_vehicle = (to_line < braking_m + 10.0)
+                        let long_vehicle = (to_line < self.cfg.long_vehicle_queue_m)
                             .then(|| self.room_before_long_vehicle_m(me, route, to_line + 2.0))
                             .flatten()
                             .map(|room_m| Leader {

@@ -102,27 +102,27 @@ fn bad_synth_arguments_are_clear_errors() {
 
 #[test]
 fn a_gridlocked_simulation_exits_with_an_error_and_writes_nothing() {
-    // Seed 1010 locks up when drivers leave a long vehicle turning out of the W exit no
-    // more room than its own check wants.
+    // Seed 1008 locks up when drivers leave a long vehicle turning out of the W exit no
+    // room to spare.
     let dir = tempfile::tempdir().unwrap();
     let config = dir.path().join("tight.toml");
-    std::fs::write(&config, "long_vehicle_margin_m = 0.3\n").unwrap();
+    std::fs::write(&config, "long_vehicle_margin_m = 0.0\n").unwrap();
     let out = dir.path().join("out");
     let stderr = run_err(&[
         "synth",
         "--config",
         config.to_str().unwrap(),
         "--seed",
-        "1010",
+        "1008",
         "--minutes",
-        "5",
+        "7",
         "--recording-id",
         "23",
         "--out",
         out.to_str().unwrap(),
     ]);
     assert!(
-        stderr.contains("gridlocked") && stderr.contains("seed 1010"),
+        stderr.contains("gridlocked") && stderr.contains("seed 1008"),
         "{stderr}"
     );
     assert!(!out.join("data").join("23_tracks.csv").exists());
