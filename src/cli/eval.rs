@@ -101,6 +101,9 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             )),
         })
         .collect::<anyhow::Result<Vec<_>>>()?;
+    if !pairs.is_empty() && args.resamples == 0 {
+        anyhow::bail!("--resamples 0: the bootstrap of --compare needs at least one resample");
+    }
     let step_s = method.downsample as f64 / 25.0;
     let mut evaluated = Vec::new();
     for predictor in &predictors {

@@ -177,6 +177,18 @@ fn anchors_train_and_eval_run_end_to_end() {
             pair,
         ])
     };
+    let stderr = run_err(&[
+        "eval",
+        "--data",
+        &data,
+        "--models",
+        model_dir,
+        "--compare",
+        "3D-A-W,CV",
+        "--resamples",
+        "0",
+    ]);
+    assert!(stderr.contains("--resamples 0"), "{stderr}");
     let stderr = compare_err("3D-A-W,3D");
     assert!(
         stderr.contains("no row 3D") && stderr.contains("3D-A-P"),
