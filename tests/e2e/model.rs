@@ -166,35 +166,19 @@ fn anchors_train_and_eval_run_end_to_end() {
         _ => cells[7],
     };
     assert_eq!(cells[7], share, "{stdout}");
-    let compare_err = |pair: &str| {
-        run_err(&[
-            "eval",
-            "--data",
-            &data,
-            "--models",
-            model_dir,
-            "--compare",
-            pair,
-        ])
+    let compare_err = |extra: &[&str]| {
+        let mut args = vec!["eval", "--data", &data, "--models", model_dir, "--compare"];
+        args.extend_from_slice(extra);
+        run_err(&args)
     };
-    let stderr = run_err(&[
-        "eval",
-        "--data",
-        &data,
-        "--models",
-        model_dir,
-        "--compare",
-        "3D-A-W,CV",
-        "--resamples",
-        "0",
-    ]);
+    let stderr = compare_err(&["3D-A-W,CV", "--resamples", "0"]);
     assert!(stderr.contains("--resamples 0"), "{stderr}");
-    let stderr = compare_err("3D-A-W,3D");
+    let stderr = compare_err(&["3D-A-W,3D"]);
     assert!(
         stderr.contains("no row 3D") && stderr.contains("3D-A-P"),
         "{stderr}"
     );
-    let stderr = compare_err("3D-A-W");
+    let stderr = compare_err(&["3D-A-W"]);
     assert!(stderr.contains("two row names"), "{stderr}");
 }
 
