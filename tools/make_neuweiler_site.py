@@ -50,7 +50,10 @@ DOWNSCALE = 10
 VIEW_W_M = IMAGE_W * ORTHO_PX_TO_METER * DOWNSCALE
 VIEW_H_M = IMAGE_H * ORTHO_PX_TO_METER * DOWNSCALE
 CROSSING_OFFSET_M = 8.5  # zebra crossings lie this far out from the ring's outer edge
-CROSSING_KERBS_M = (-7.5, 21.0)  # lateral offsets of their kerbs from the arm axis
+# Lateral offsets of their kerbs from the arm axis: wide enough that a crossing spans the
+# bypass that arrives on the exit side (about -13.7 m) and the one that leaves on the entry
+# side (about +15.3 m), so the footways beyond the kerbs never run over a carriageway.
+CROSSING_KERBS_M = (-18.0, 21.0)
 STRAIGHT_UNTIL_M = 44.0  # lanes run straight (parallel to the axis) beyond this distance
 
 

@@ -45,6 +45,15 @@ impl Outline {
             .map(|(a, b)| [self.x_m + a * c - b * s, self.y_m + a * s + b * c])
     }
 
+    /// Distance from the point (`x_m`, `y_m`) to the nearest point of the box (0 inside).
+    pub fn distance_to(&self, x_m: f64, y_m: f64) -> f64 {
+        let (s, c) = self.heading_rad.sin_cos();
+        let (dx, dy) = (x_m - self.x_m, y_m - self.y_m);
+        let along = (dx * c + dy * s).abs() - self.half_length_m;
+        let across = (-dx * s + dy * c).abs() - self.half_width_m;
+        along.max(0.0).hypot(across.max(0.0))
+    }
+
     /// Radius of the smallest circle around the centre that holds the box.
     pub fn reach_m(&self) -> f64 {
         self.half_length_m.hypot(self.half_width_m)
@@ -85,6 +94,16 @@ impl Outline {
 mod tests {
     use super::*;
     use std::f64::consts::FRAC_PI_4;
+
+    #[test]
+    fn distance_to_a_point_is_to_the_nearest_edge_or_corner() {
+        let a = Outline::new(1.0, 1.0, FRAC_PI_4 * 2.0, 4.0, 2.0);
+        // Turned a quarter: 2 m half extent along y, 1 m along x.
+        assert!((a.distance_to(1.0, 5.0) - 2.0).abs() < 1e-9);
+        assert!((a.distance_to(4.0, 1.0) - 2.0).abs() < 1e-9);
+        assert!((a.distance_to(5.0, 6.0) - 3f64.hypot(3.0)).abs() < 1e-9);
+        assert_eq!(a.distance_to(1.5, 0.0), 0.0);
+    }
 
     #[test]
     fn boxes_side_by_side_overlap_only_when_they_touch() {

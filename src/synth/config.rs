@@ -148,9 +148,19 @@ pub struct SynthConfig {
     /// ... with its own box grown by this margin, in m (more than the conflict margin, so
     /// that the long vehicle's own check finds the way clear).
     pub long_vehicle_margin_m: f64,
+    /// A driver within this distance of its yield line (m) stops short of it where its
+    /// body would stand within the conflict margin of the circulating carriageway (a long
+    /// body turning in on its chord) ...
+    pub yield_setback_lookout_m: f64,
+    /// ... by at most this much, in m.
+    pub yield_setback_max_m: f64,
     /// A pedestrian at the kerb waits while a vehicle's box stands or will be within this
     /// distance of the crossing it walks, in m (within its critical gap).
     pub crossing_margin_m: f64,
+    /// A pedestrian on the crossing stops this far from a vehicle in its way, in m ...
+    pub pedestrian_berth_m: f64,
+    /// ... and this far from a long one, whose rear cuts in as it turns.
+    pub pedestrian_long_vehicle_berth_m: f64,
     /// A simulation in which every vehicle in the ring has stood still this long, in s, has
     /// gridlocked: `synth` stops with an error instead of writing a recording of it.
     pub gridlock_s: f64,
@@ -191,10 +201,14 @@ impl Default for SynthConfig {
             conflict_margin_m: 0.3,
             conflict_pedestrian_margin_m: 1.0,
             crossing_margin_m: 0.5,
+            pedestrian_berth_m: 1.0,
+            pedestrian_long_vehicle_berth_m: 2.5,
             long_vehicle_m: 7.0,
             long_vehicle_queue_m: 25.0,
             long_vehicle_sweep_m: 30.0,
             long_vehicle_margin_m: 1.0,
+            yield_setback_lookout_m: 20.0,
+            yield_setback_max_m: 6.0,
             gridlock_s: 60.0,
             idm: IdmConfig::default(),
         }
@@ -241,10 +255,17 @@ impl SynthConfig {
                 self.conflict_pedestrian_margin_m,
             ),
             ("crossing_margin_m", self.crossing_margin_m),
+            ("pedestrian_berth_m", self.pedestrian_berth_m),
+            (
+                "pedestrian_long_vehicle_berth_m",
+                self.pedestrian_long_vehicle_berth_m,
+            ),
             ("long_vehicle_m", self.long_vehicle_m),
             ("long_vehicle_queue_m", self.long_vehicle_queue_m),
             ("long_vehicle_sweep_m", self.long_vehicle_sweep_m),
             ("long_vehicle_margin_m", self.long_vehicle_margin_m),
+            ("yield_setback_lookout_m", self.yield_setback_lookout_m),
+            ("yield_setback_max_m", self.yield_setback_max_m),
         ] {
             if !(value.is_finite() && value >= 0.0) {
                 return Err(format!(

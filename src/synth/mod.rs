@@ -199,13 +199,15 @@ mod tests {
 
     #[test]
     fn a_gridlock_is_an_error_not_a_recording() {
-        // Drivers waiting for a long vehicle to swing out of the W exit with no room to
-        // spare: it waits for them, they for the ring, the ring for it (seed 1008 locks up
-        // after some 395 s).
+        // Drivers who stop with their front at the yield line even where a long body turning
+        // in then stands in the ring, and who leave a long vehicle swinging out of an exit no
+        // room to spare: one waits for another all round (seed 1001 locks up after some
+        // 390 s).
         let config = SynthConfig {
             duration_s: 420.0,
-            seed: 1008,
+            seed: 1001,
             long_vehicle_margin_m: 0.0,
+            yield_setback_max_m: 0.0,
             ..SynthConfig::default()
         };
         match simulate(&Site::neuweiler(), &config) {

@@ -18,6 +18,13 @@ const CONFLICT_STEP_S: f64 = 0.2;
 /// vehicle's turn), in m.
 const CORRIDOR_STEP_M: f64 = 0.5;
 
+/// How often per time step the mutual waits are settled (each round a road user that
+/// goes on may find one more that sees it ahead).
+const MUTUAL_WAIT_ROUNDS: usize = 4;
+
+/// Step of the search for where a driver stops short of its yield line, in m.
+const YIELD_SETBACK_STEP_M: f64 = 0.25;
+
 /// One recorded row of a road user (RounD's tracks columns after trackLifetime).
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Row {
@@ -548,7 +555,7 @@ impl<'a> Simulation<'a> {
     /// can move before it. Looking ahead, both go on at their speeds, a standing `me` at the
     /// speed of moving off; otherwise (`ahead` false: who would run into whom) `me` at its
     /// speed and `other` where it is. Boxes are grown by the configured margin (a wider one
-    /// around pedestrians).
+    /// around pedestrians) when `with_margin`.
     fn first_contact(
         &self,
         path: &Path,
@@ -556,6 +563,7 @@ impl<'a> Simulation<'a> {
         me: &Agent,
         other: &Agent,
         ahead: bool,
+        with_margin: bool,
     ) -> Option<(usize, f64)> {
         let cfg = self.cfg;
         let v = if ahead {
@@ -563,7 +571,9 @@ impl<'a> Simulation<'a> {
         } else {
             me.v_mps
         };
-        let margin_m = if other.class == AgentClass::Pedestrian {
+        let margin_m = if !with_margin {
+            0.0
+        } else if other.class == AgentClass::Pedestrian {
             cfg.conflict_pedestrian_margin_m
         } else {
             cfg.conflict_margin_m
@@ -591,12 +601,15 @@ impl<'a> Simulation<'a> {
     /// How far `me` can move along `path` from `s_m` before it touches `other`, both going
     /// on (see [`Self::first_contact`]): the conflicts that a projection onto the path
     /// misses (a body met at an angle: entering across a ring lane, changing lanes, walking
-    /// into a standing car). None when they do not meet, or when they are already that
-    /// close (side by side: braking changes nothing).
+    /// into a standing car). Already within the margin of each other, the bare boxes are
+    /// checked. None when they do not meet, or when they already touch (side by side:
+    /// braking changes nothing).
     fn conflict_gap_m(&self, path: &Path, s_m: f64, me: &Agent, other: &Agent) -> Option<f64> {
-        self.first_contact(path, s_m, me, other, true)
-            .filter(|(k, _)| *k > 0)
-            .map(|(_, free_m)| free_m)
+        let contact = match self.first_contact(path, s_m, me, other, true, true) {
+            Some((0, _)) => self.first_contact(path, s_m, me, other, true, false),
+            contact => contact,
+        };
+        contact.filter(|(k, _)| *k > 0).map(|(_, free_m)| free_m)
     }
 
     /// The nearest road user ahead of `me` (at `s_m` on `path`) within `range_m`, not
@@ -606,7 +619,7 @@ impl<'a> Simulation<'a> {
         path: &Path,
         s_m: f64,
         me: &Agent,
-        skip: &[Option<usize>],
+        skip: &[usize],
         range_m: f64,
     ) -> Option<Leader> {
         let pose = path.pose_at(s_m);
@@ -624,15 +637,22 @@ impl<'a> Simulation<'a> {
                 .map_or(0.0, |_| self.cfg.lane_change_lookout_m),
             Kind::Pedestrian { .. } => 0.0,
         };
+        // A long vehicle also minds who is beside its body: turning, its front swings out
+        // and its rear cuts in.
+        let behind_m = if me.length_m >= self.cfg.long_vehicle_m {
+            me.length_m / 2.0
+        } else {
+            0.0
+        };
         let mut best: Option<Leader> = None;
         for (j, other) in self.agents.iter().enumerate() {
-            if skip.contains(&Some(j)) || other.done {
+            if skip.contains(&j) || other.done {
                 continue;
             }
             let other_pose = self.body_pose(other);
             let (dx, dy) = (other_pose.x_m - pose.x_m, other_pose.y_m - pose.y_m);
             let forward = dx * hc + dy * hs;
-            if forward <= 0.0 || dx.hypot(dy) > range_m + 10.0 {
+            if forward <= -behind_m || dx.hypot(dy) > range_m + 10.0 {
                 continue;
             }
             let pedestrian = other.class == AgentClass::Pedestrian;
@@ -700,6 +720,31 @@ impl<'a> Simulation<'a> {
             }
         }
         best
+    }
+
+    /// How far short of its yield line (at `yield_s_m` on `path`) a driver stops so that
+    /// its body stays clear of the circulating carriageway by the conflict margin: nothing
+    /// for most, a little for a long vehicle whose body turns in on its chord, whose front
+    /// corner would otherwise stand in the ring and stop a truck coming round, which the
+    /// waiting one in turn waits for (a deadlock). 0 while still far from the line.
+    fn yield_setback_m(&self, me: &Agent, path: &Path, yield_s_m: f64) -> f64 {
+        let ring = &self.site.ring;
+        let front_s_m = me.s_m + me.length_m / 2.0;
+        if yield_s_m - front_s_m > self.cfg.yield_setback_lookout_m {
+            return 0.0;
+        }
+        let clear_m = ring.outer_radius_m() + self.cfg.conflict_margin_m;
+        let [cx, cy] = ring.center_m;
+        let mut back_m = 0.0;
+        while back_m < self.cfg.yield_setback_max_m
+            && self
+                .outline_on(path, me, yield_s_m - me.length_m / 2.0 - back_m)
+                .distance_to(cx, cy)
+                < clear_m
+        {
+            back_m += YIELD_SETBACK_STEP_M;
+        }
+        back_m
     }
 
     /// How far a driver approaching its yield line may still move up before its box would
@@ -941,7 +986,19 @@ impl<'a> Simulation<'a> {
     }
 
     /// The nearest road user ahead of agent `i` within its look-ahead, not counting `ignore`.
-    fn leader_of(&self, i: usize, ignore: Option<usize>) -> Option<Leader> {
+    /// How far a pedestrian on the crossing stops from the road user ahead in its way.
+    fn pedestrian_berth_m(&self, leader: &Leader) -> f64 {
+        let long = leader
+            .other
+            .is_some_and(|j| self.agents[j].length_m >= self.cfg.long_vehicle_m);
+        if long {
+            self.cfg.pedestrian_long_vehicle_berth_m
+        } else {
+            self.cfg.pedestrian_berth_m
+        }
+    }
+
+    fn leader_of(&self, i: usize, ignore: &[usize]) -> Option<Leader> {
         let me = &self.agents[i];
         let range_m = match me.kind {
             Kind::Vehicle { .. } => {
@@ -949,48 +1006,66 @@ impl<'a> Simulation<'a> {
             }
             Kind::Pedestrian { .. } => 4.0,
         };
-        let skip = [Some(i), ignore];
+        let skip: Vec<usize> = std::iter::once(i).chain(ignore.iter().copied()).collect();
         self.leader_on(self.path(me.kind), me.s_m, me, &skip, range_m)
     }
 
     fn advance(&mut self, dt: f64) {
         let n = self.agents.len();
-        let mut leaders: Vec<Option<Leader>> = (0..n).map(|i| self.leader_of(i, None)).collect();
+        let mut leaders: Vec<Option<Leader>> = (0..n).map(|i| self.leader_of(i, &[])).collect();
         // Two road users that each see the other ahead (crossing paths): one of them goes
-        // on (which, below), minding whoever else is ahead of it.
-        for i in 0..n {
-            let Some(j) = leaders[i].as_ref().and_then(|l| l.other) else {
-                continue;
-            };
-            if leaders[j].as_ref().and_then(|l| l.other) == Some(i) && i < j {
-                let ahead = |a: usize, b: usize| {
-                    let pa = self.path(self.agents[a].kind).pose_at(self.agents[a].s_m);
-                    let pb = self.path(self.agents[b].kind).pose_at(self.agents[b].s_m);
-                    let (s, c) = pb.heading_rad.sin_cos();
-                    (pa.x_m - pb.x_m) * c + (pa.y_m - pb.y_m) * s
+        // on (which, below), minding whoever else is ahead of it. Who is then ahead of it
+        // may see it ahead too (a driver between two pedestrians on the crossing): that
+        // pair is settled the same way, for a few rounds.
+        let mut ignored: Vec<Vec<usize>> = vec![Vec::new(); n];
+        for _ in 0..MUTUAL_WAIT_ROUNDS {
+            let mut settled = false;
+            for i in 0..n {
+                let Some(j) = leaders[i].as_ref().and_then(|l| l.other) else {
+                    continue;
                 };
-                // Whoever would run into the other where it is now waits. When both would
-                // (or neither): a pedestrian waits for a vehicle, a driver still to enter
-                // for one in the ring, else the one further ahead goes on.
-                let runs_into = |a: usize, b: usize| {
-                    let me = &self.agents[a];
-                    self.first_contact(self.path(me.kind), me.s_m, me, &self.agents[b], false)
+                if leaders[j].as_ref().and_then(|l| l.other) == Some(i) && i < j {
+                    let ahead = |a: usize, b: usize| {
+                        let pa = self.path(self.agents[a].kind).pose_at(self.agents[a].s_m);
+                        let pb = self.path(self.agents[b].kind).pose_at(self.agents[b].s_m);
+                        let (s, c) = pb.heading_rad.sin_cos();
+                        (pa.x_m - pb.x_m) * c + (pa.y_m - pb.y_m) * s
+                    };
+                    // Whoever would run into the other where it is now waits. When both would
+                    // (or neither): a pedestrian waits for a vehicle, a driver still to enter
+                    // for one in the ring, else the one further ahead goes on.
+                    let runs_into = |a: usize, b: usize| {
+                        let me = &self.agents[a];
+                        self.first_contact(
+                            self.path(me.kind),
+                            me.s_m,
+                            me,
+                            &self.agents[b],
+                            false,
+                            true,
+                        )
                         .is_some()
-                };
-                let (i_hits, j_hits) = (runs_into(i, j), runs_into(j, i));
-                let walks = |a: usize| self.agents[a].class == AgentClass::Pedestrian;
-                let entered = |a: usize| self.agents[a].committed;
-                let i_goes = if i_hits != j_hits {
-                    j_hits
-                } else if walks(i) != walks(j) {
-                    walks(j)
-                } else if entered(i) != entered(j) {
-                    entered(i)
-                } else {
-                    ahead(i, j) > ahead(j, i)
-                };
-                let (goes, yields) = if i_goes { (i, j) } else { (j, i) };
-                leaders[goes] = self.leader_of(goes, Some(yields));
+                    };
+                    let (i_hits, j_hits) = (runs_into(i, j), runs_into(j, i));
+                    let walks = |a: usize| self.agents[a].class == AgentClass::Pedestrian;
+                    let entered = |a: usize| self.agents[a].committed;
+                    let i_goes = if i_hits != j_hits {
+                        j_hits
+                    } else if walks(i) != walks(j) {
+                        walks(j)
+                    } else if entered(i) != entered(j) {
+                        entered(i)
+                    } else {
+                        ahead(i, j) > ahead(j, i)
+                    };
+                    let (goes, yields) = if i_goes { (i, j) } else { (j, i) };
+                    ignored[goes].push(yields);
+                    leaders[goes] = self.leader_of(goes, &ignored[goes]);
+                    settled = true;
+                }
+            }
+            if !settled {
+                break;
             }
         }
         let mut accelerations = Vec::with_capacity(n);
@@ -1007,7 +1082,9 @@ impl<'a> Simulation<'a> {
                     let r = &self.net.routes[route];
                     let mut stop_line = None;
                     if let (Some(yield_s), false) = (r.yield_s_m, me.committed) {
-                        let to_line = yield_s - (me.s_m + me.length_m / 2.0);
+                        let to_line = yield_s
+                            - self.yield_setback_m(me, &r.path, yield_s)
+                            - (me.s_m + me.length_m / 2.0);
                         let stop = Leader {
                             gap_m: to_line + me.driver.jam_m,
                             v_mps: 0.0,
@@ -1072,7 +1149,11 @@ impl<'a> Simulation<'a> {
                     };
                     self.idm(me, desired, nearest)
                 }
-                Kind::Pedestrian { .. } if leader.as_ref().is_some_and(|l| l.gap_m < 1.0) => {
+                Kind::Pedestrian { .. }
+                    if leader
+                        .as_ref()
+                        .is_some_and(|l| l.gap_m < self.pedestrian_berth_m(l)) =>
+                {
                     // A vehicle stands in the way: wait beside it.
                     f64::NEG_INFINITY
                 }

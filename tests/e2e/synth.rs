@@ -102,18 +102,23 @@ fn bad_synth_arguments_are_clear_errors() {
 
 #[test]
 fn a_gridlocked_simulation_exits_with_an_error_and_writes_nothing() {
-    // Seed 1008 locks up when drivers leave a long vehicle turning out of the W exit no
-    // room to spare.
+    // Seed 1001 locks up when drivers stop at the yield line even where a long body turning
+    // in stands in the ring, and leave a long vehicle turning out of an exit no room to
+    // spare.
     let dir = tempfile::tempdir().unwrap();
     let config = dir.path().join("tight.toml");
-    std::fs::write(&config, "long_vehicle_margin_m = 0.0\n").unwrap();
+    std::fs::write(
+        &config,
+        "long_vehicle_margin_m = 0.0\nyield_setback_max_m = 0.0\n",
+    )
+    .unwrap();
     let out = dir.path().join("out");
     let stderr = run_err(&[
         "synth",
         "--config",
         config.to_str().unwrap(),
         "--seed",
-        "1008",
+        "1001",
         "--minutes",
         "7",
         "--recording-id",
@@ -122,7 +127,7 @@ fn a_gridlocked_simulation_exits_with_an_error_and_writes_nothing() {
         out.to_str().unwrap(),
     ]);
     assert!(
-        stderr.contains("gridlocked") && stderr.contains("seed 1008"),
+        stderr.contains("gridlocked") && stderr.contains("seed 1001"),
         "{stderr}"
     );
     assert!(!out.join("data").join("23_tracks.csv").exists());

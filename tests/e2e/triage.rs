@@ -300,8 +300,15 @@ fn filters_narrow_the_cases() {
         stdout.contains(&format!("{} pass the filter", rows.len())),
         "{stdout}"
     );
+    // The worst cases list at most one case per track.
+    let tracks: std::collections::HashSet<&str> =
+        rows.iter().map(|row| row[column("track_id")]).collect();
     let md = report(out.path());
-    assert_eq!(md.matches("](worst.rrd) |").count(), 5.min(rows.len()));
+    assert_eq!(
+        md.matches("](worst.rrd) |").count(),
+        5.min(tracks.len()),
+        "{md}"
+    );
 }
 
 #[test]
