@@ -12,11 +12,14 @@
 # the regenerated set; their command.txt lists both.) About 50 to 60 minutes
 # per model here with JOBS=2, which trains two variants side by side, one core each.
 # The test-split figures use 20,000 (per model) and 30,000 (the table) evenly spaced test samples.
+# OUT (default assets/models) is where the model folders go: train elsewhere and copy them
+# over once done, so that the shipped models stay usable meanwhile.
 # usage: [VARIANTS="3d-a 3d-m 3d 2d"] [JOBS=1] [MSE_EPOCHS=5] [NLL_EPOCHS=40] [DECAY_EPOCHS=5] \
-#        tools/train_models.sh DATASET_DIR [MAX_SAMPLES]
+#        [OUT=assets/models] tools/train_models.sh DATASET_DIR [MAX_SAMPLES]
 set -euo pipefail
 data="${1:?usage: tools/train_models.sh DATASET_DIR [MAX_SAMPLES]}"
 max="${2:-0}"
+out="${OUT:-assets/models}"
 cd "$(dirname "$0")/.."
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/roundview-target}"
 cargo build --release --quiet
@@ -26,5 +29,5 @@ if [ "$jobs" -gt 1 ]; then export RAYON_NUM_THREADS=1; fi
 printf '%s\n' ${VARIANTS:-3d-a 3d-m 3d 2d} | xargs -P "$jobs" -I{} \
   "$roundview" --quiet train --data "$data" --variant {} --max-samples-per-epoch "$max" \
   --mse-epochs "${MSE_EPOCHS:-5}" --nll-epochs "${NLL_EPOCHS:-40}" \
-  --decay-epochs "${DECAY_EPOCHS:-5}" --out "assets/models/{}"
-"$roundview" eval --data "$data" --max-samples 30000 --models assets/models/2d,assets/models/3d,assets/models/3d-m,assets/models/3d-a --json assets/models/eval.json
+  --decay-epochs "${DECAY_EPOCHS:-5}" --out "$out/{}"
+"$roundview" eval --data "$data" --max-samples 30000 --models "$out/2d,$out/3d,$out/3d-m,$out/3d-a" --json "$out/eval.json"

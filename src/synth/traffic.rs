@@ -1010,13 +1010,12 @@ impl<'a> Simulation<'a> {
         self.leader_on(self.path(me.kind), me.s_m, me, &skip, range_m)
     }
 
-    fn advance(&mut self, dt: f64) {
-        let n = self.agents.len();
-        let mut leaders: Vec<Option<Leader>> = (0..n).map(|i| self.leader_of(i, &[])).collect();
-        // Two road users that each see the other ahead (crossing paths): one of them goes
-        // on (which, below), minding whoever else is ahead of it. Who is then ahead of it
-        // may see it ahead too (a driver between two pedestrians on the crossing): that
-        // pair is settled the same way, for a few rounds.
+    /// Two road users that each see the other ahead (crossing paths): one of them goes on,
+    /// minding whoever else is ahead of it (its leader found again without the other). Who
+    /// is then ahead of it may see it ahead too (a driver between two pedestrians on a
+    /// crossing): that pair is settled the same way, for a few rounds.
+    fn settle_mutual_waits(&self, leaders: &mut [Option<Leader>]) {
+        let n = leaders.len();
         let mut ignored: Vec<Vec<usize>> = vec![Vec::new(); n];
         for _ in 0..MUTUAL_WAIT_ROUNDS {
             let mut settled = false;
@@ -1068,6 +1067,12 @@ impl<'a> Simulation<'a> {
                 break;
             }
         }
+    }
+
+    fn advance(&mut self, dt: f64) {
+        let n = self.agents.len();
+        let mut leaders: Vec<Option<Leader>> = (0..n).map(|i| self.leader_of(i, &[])).collect();
+        self.settle_mutual_waits(&mut leaders);
         let mut accelerations = Vec::with_capacity(n);
         let mut commits = Vec::with_capacity(n);
         let mut merges = Vec::new();
