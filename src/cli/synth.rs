@@ -42,12 +42,16 @@ pub fn run(args: SynthArgs, progress: bool) -> anyhow::Result<()> {
         Some(path) => {
             let text = std::fs::read_to_string(path)
                 .with_context(|| format!("failed to read {}", path.display()))?;
-            toml::from_str::<SynthConfig>(&text).with_context(|| {
+            let config = toml::from_str::<SynthConfig>(&text).with_context(|| {
                 format!(
                     "failed to parse the simulator configuration {}",
                     path.display()
                 )
-            })?
+            })?;
+            if let Err(message) = config.validate(site.arms.len()) {
+                anyhow::bail!("{}: {message}", path.display());
+            }
+            config
         }
         None => SynthConfig::default(),
     };

@@ -97,7 +97,11 @@ fn bad_synth_arguments_are_clear_errors() {
         "--out",
         out,
     ]);
-    assert!(stderr.contains("ring_speed_mps"), "{stderr}");
+    // The error names the field and the file it came from.
+    assert!(
+        stderr.contains("ring_speed_mps") && stderr.contains("bad.toml"),
+        "{stderr}"
+    );
 }
 
 #[test]
