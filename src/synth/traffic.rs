@@ -639,7 +639,7 @@ impl<'a> Simulation<'a> {
         };
         // A long vehicle also minds who is beside its body: turning, its front swings out
         // and its rear cuts in.
-        let behind_m = if me.length_m >= self.cfg.long_vehicle_m {
+        let behind_m = if self.is_long(me) {
             me.length_m / 2.0
         } else {
             0.0
@@ -762,7 +762,7 @@ impl<'a> Simulation<'a> {
                 continue;
             };
             let o = &self.net.routes[other_route];
-            if other.length_m < cfg.long_vehicle_m
+            if !self.is_long(other)
                 || o.exit_arm != r.entry_arm
                 || (other.s_m - o.ring_exit_s_m).abs() > cfg.long_vehicle_sweep_m
                 || !other.committed
@@ -985,19 +985,23 @@ impl<'a> Simulation<'a> {
         (d.a_max * (free - interaction)).clamp(-idm.max_braking_mps2, d.a_max)
     }
 
-    /// The nearest road user ahead of agent `i` within its look-ahead, not counting `ignore`.
+    /// Whether `agent` is a long vehicle (truck, bus, trailer), whose body sweeps wide when
+    /// it turns.
+    fn is_long(&self, agent: &Agent) -> bool {
+        agent.length_m >= self.cfg.long_vehicle_m
+    }
+
     /// How far a pedestrian on the crossing stops from the road user ahead in its way.
     fn pedestrian_berth_m(&self, leader: &Leader) -> f64 {
-        let long = leader
-            .other
-            .is_some_and(|j| self.agents[j].length_m >= self.cfg.long_vehicle_m);
-        if long {
+        if leader.other.is_some_and(|j| self.is_long(&self.agents[j])) {
             self.cfg.pedestrian_long_vehicle_berth_m
         } else {
             self.cfg.pedestrian_berth_m
         }
     }
 
+    /// The nearest road user ahead of agent `i` within its look-ahead, not counting those
+    /// in `ignore`.
     fn leader_of(&self, i: usize, ignore: &[usize]) -> Option<Leader> {
         let me = &self.agents[i];
         let range_m = match me.kind {
