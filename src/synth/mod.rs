@@ -170,10 +170,14 @@ mod tests {
     }
 
     #[test]
-    fn the_recording_that_once_gridlocked_keeps_moving() {
+    fn training_recording_23_keeps_moving_and_nobody_touches() {
         // Seed 1023 (training recording 23) gridlocked when a bus waiting at the W entry
         // reached over the W exit lane: its rows doubled and the ring stood still.
         let recording = test_recording(900.0, 90.0, 1023);
+        // Later a trailer leaving E crept up beside a bus that stood in the E entry queue,
+        // and the bus's tail swung into it as it moved off.
+        let overlaps = crate::summary::overlaps(&recording);
+        assert!(overlaps.is_empty(), "{overlaps:?}");
         let summary = crate::summary::summarize(&recording, &Site::neuweiler(), 0.2);
         assert!(
             summary.median_speed_mps.ring > 5.0,

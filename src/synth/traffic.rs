@@ -22,6 +22,19 @@ const CORRIDOR_STEP_M: f64 = 0.5;
 /// goes on may find one more that sees it ahead).
 const MUTUAL_WAIT_ROUNDS: usize = 4;
 
+/// How the two road users of a conflict check move on.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Projection {
+    /// Both go on at their speeds, a standing `me` at the speed of moving off (who is in
+    /// whose way).
+    BothGoOn,
+    /// `me` at its speed, the other where it is (who would run into whom).
+    OtherStands,
+    /// `me` moving off as in `BothGoOn`, the other where it is (how far one who goes on
+    /// first may move past one who waits for it).
+    PastStanding,
+}
+
 /// Step of the search for where a driver stops short of its yield line, in m.
 const YIELD_SETBACK_STEP_M: f64 = 0.25;
 
@@ -552,24 +565,22 @@ impl<'a> Simulation<'a> {
 
     /// When `me`, going on along `path` from `s_m`, first touches `other`: the time step of
     /// the first contact within the configured horizon (0: they touch now) and how far `me`
-    /// can move before it. Looking ahead, both go on at their speeds, a standing `me` at the
-    /// speed of moving off; otherwise (`ahead` false: who would run into whom) `me` at its
-    /// speed and `other` where it is. Boxes are grown by the configured margin (a wider one
-    /// around pedestrians) when `with_margin`.
+    /// can move before it, both moving on as `projection` says. Boxes are grown by the
+    /// configured margin (a wider one around pedestrians) when `with_margin`.
     fn first_contact(
         &self,
         path: &Path,
         s_m: f64,
         me: &Agent,
         other: &Agent,
-        ahead: bool,
+        projection: Projection,
         with_margin: bool,
     ) -> Option<(usize, f64)> {
         let cfg = self.cfg;
-        let v = if ahead {
-            me.v_mps.max(cfg.conflict_min_speed_mps)
-        } else {
+        let v = if projection == Projection::OtherStands {
             me.v_mps
+        } else {
+            me.v_mps.max(cfg.conflict_min_speed_mps)
         };
         let margin_m = if !with_margin {
             0.0
@@ -585,7 +596,7 @@ impl<'a> Simulation<'a> {
             let t = k as f64 * CONFLICT_STEP_S;
             let d = (v * t).min(path.length_m() - s_m);
             let mine = self.outline_on(path, me, s_m + d).inflated(margin_m);
-            let s_other = if ahead {
+            let s_other = if projection == Projection::BothGoOn {
                 (other.s_m + other.v_mps * t).min(other_path.length_m())
             } else {
                 other.s_m
@@ -602,11 +613,17 @@ impl<'a> Simulation<'a> {
     /// on (see [`Self::first_contact`]): the conflicts that a projection onto the path
     /// misses (a body met at an angle: entering across a ring lane, changing lanes, walking
     /// into a standing car). Already within the margin of each other, the bare boxes are
-    /// checked. None when they do not meet, or when they already touch (side by side:
-    /// braking changes nothing).
+    /// checked, with the other going on and standing where it is. None when they do not
+    /// meet, or when they already touch (side by side: braking changes nothing).
     fn conflict_gap_m(&self, path: &Path, s_m: f64, me: &Agent, other: &Agent) -> Option<f64> {
-        let contact = match self.first_contact(path, s_m, me, other, true, true) {
-            Some((0, _)) => self.first_contact(path, s_m, me, other, true, false),
+        let contact = match self.first_contact(path, s_m, me, other, Projection::BothGoOn, true) {
+            // Already within the margin: the bare boxes, with the other going on and with it
+            // standing where it is, the sooner contact (a bus's tail swings out as it moves
+            // off: a trailer beside it does not creep on while it does).
+            Some((0, _)) => [Projection::BothGoOn, Projection::PastStanding]
+                .into_iter()
+                .filter_map(|p| self.first_contact(path, s_m, me, other, p, false))
+                .min_by_key(|(k, _)| *k),
             contact => contact,
         };
         contact.filter(|(k, _)| *k > 0).map(|(_, free_m)| free_m)
@@ -1035,8 +1052,9 @@ impl<'a> Simulation<'a> {
                         (pa.x_m - pb.x_m) * c + (pa.y_m - pb.y_m) * s
                     };
                     // Whoever would run into the other where it is now waits. When both would
-                    // (or neither): a pedestrian waits for a vehicle, a driver still to enter
-                    // for one in the ring, else the one further ahead goes on.
+                    // (or neither): whoever cannot move off past the other waits, then a
+                    // pedestrian for a vehicle, a driver still to enter for one in the ring,
+                    // else the one further ahead goes on.
                     let runs_into = |a: usize, b: usize| {
                         let me = &self.agents[a];
                         self.first_contact(
@@ -1044,16 +1062,34 @@ impl<'a> Simulation<'a> {
                             me.s_m,
                             me,
                             &self.agents[b],
-                            false,
+                            Projection::OtherStands,
                             true,
                         )
                         .is_some()
                     };
                     let (i_hits, j_hits) = (runs_into(i, j), runs_into(j, i));
+                    // Whether it can move off past the other standing where it is, without
+                    // touching it (a bus standing in the entry queue, whose tail swings out
+                    // over the exit lane as it moves off, cannot pass a trailer that creeps
+                    // up beside it there).
+                    let passes = |a: usize, b: usize| {
+                        let me = &self.agents[a];
+                        self.first_contact(
+                            self.path(me.kind),
+                            me.s_m,
+                            me,
+                            &self.agents[b],
+                            Projection::PastStanding,
+                            false,
+                        )
+                        .is_none()
+                    };
                     let walks = |a: usize| self.agents[a].class == AgentClass::Pedestrian;
                     let entered = |a: usize| self.agents[a].committed;
                     let i_goes = if i_hits != j_hits {
                         j_hits
+                    } else if passes(i, j) != passes(j, i) {
+                        passes(i, j)
                     } else if walks(i) != walks(j) {
                         walks(j)
                     } else if entered(i) != entered(j) {
