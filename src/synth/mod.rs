@@ -170,35 +170,39 @@ mod tests {
     }
 
     #[test]
-    fn training_recording_23_keeps_moving_and_nobody_touches() {
-        // Seed 1023 (training recording 23) gridlocked when a bus waiting at the W entry
-        // reached over the W exit lane: its rows doubled and the ring stood still.
-        let recording = test_recording(900.0, 90.0, 1023);
-        // Later a trailer leaving E crept up beside a bus that stood in the E entry queue,
-        // and the bus's tail swung into it as it moved off.
-        let overlaps = crate::summary::overlaps(&recording);
-        assert!(overlaps.is_empty(), "{overlaps:?}");
-        let summary = crate::summary::summarize(&recording, &Site::neuweiler(), 0.2);
-        assert!(
-            summary.median_speed_mps.ring > 5.0,
-            "ring median {} m/s",
-            summary.median_speed_mps.ring
-        );
-        assert!(
-            recording.tracks.len() < 400_000,
-            "{} rows",
-            recording.tracks.len()
-        );
-    }
-
-    #[test]
-    fn road_users_of_training_recording_05_never_touch() {
-        // Seed 1005 (training recording 05) had four touching pairs before drivers checked
-        // the box they sweep against everyone else's: an entry into the inner ring lane
-        // meeting a circulating car, lane changes, a car cutting into an entry queue.
-        let recording = test_recording(900.0, 90.0, 1005);
-        let overlaps = crate::summary::overlaps(&recording);
-        assert!(overlaps.is_empty(), "{overlaps:?}");
+    fn the_22_training_recordings_keep_moving_and_nobody_touches() {
+        // The seeds of tools/make_training_set.sh, 15 minutes each. Seed 1023 once
+        // gridlocked when a bus waiting at the W entry reached over the W exit lane (its rows
+        // doubled and the ring stood still); seed 1005 had four touching pairs before drivers
+        // checked the box they sweep against everyone else's (an entry into the inner ring
+        // lane meeting a circulating car, lane changes, a car cutting into an entry queue);
+        // the last pair (seed 1023) was a trailer leaving E that crept up beside a bus
+        // standing in the E entry queue, whose tail swung into it as it moved off. Every
+        // change of the driving rules moved some other seed into a gridlock or a new pair.
+        use rayon::prelude::*;
+        let site = Site::neuweiler();
+        let failures: Vec<String> = (1002..=1023u64)
+            .into_par_iter()
+            .filter_map(|seed| {
+                let config = SynthConfig {
+                    seed,
+                    ..SynthConfig::default()
+                };
+                let recording = match simulate(&site, &config) {
+                    Ok(recording) => recording,
+                    Err(e) => return Some(format!("seed {seed}: {e}")),
+                };
+                let overlaps = crate::summary::overlaps(&recording);
+                let ring_mps = crate::summary::summarize(&recording, &site, 0.2)
+                    .median_speed_mps
+                    .ring;
+                let rows = recording.tracks.len();
+                (!overlaps.is_empty() || ring_mps < 5.0 || rows > 400_000).then(|| {
+                    format!("seed {seed}: {overlaps:?}, ring median {ring_mps} m/s, {rows} rows")
+                })
+            })
+            .collect();
+        assert!(failures.is_empty(), "{failures:#?}");
     }
 
     #[test]
