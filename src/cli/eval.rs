@@ -87,7 +87,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         split.map_or_else(|| (0..set.len()).collect(), |s| set.indices(s)),
         args.max_samples,
     );
-    let split_name = split.map_or("all".to_string(), |s| format!("{s:?}"));
+    let split_name = split.map_or("all".to_string(), |s| format!("{s:?}").to_lowercase());
     if indices.is_empty() {
         anyhow::bail!("{}: no {split_name} samples", args.data.display());
     }
