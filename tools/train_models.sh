@@ -7,9 +7,9 @@
 # validation loss was still falling after 3, 10 and 20 NLL epochs, and the lower rate at the
 # end helped 3D-A (validation loss -1.80 -> -1.95) while 3D's validation loss rose (its best
 # epoch stayed the 37th, though its later means are better); the best epoch on validation is
-# kept either way. (The shipped models then had a second stage after the simulator's conflict
-# checks changed the traffic: a warm start, `train --init-from`, for 5 NLL epochs at 1e-4 on
-# the regenerated set; their command.txt lists both.) About 50 to 60 minutes
+# kept either way. (The shipped models then had a further stage each time the simulator's
+# traffic changed: a warm start, `train --init-from`, for 5 NLL epochs at 1e-4 on the
+# regenerated set; their command.txt lists every run.) About 50 to 60 minutes
 # per model here with JOBS=2, which trains two variants side by side, one core each.
 # The test-split figures use 20,000 (per model) and 30,000 (the table) evenly spaced test samples.
 # OUT (default assets/models) is where the model folders go: train elsewhere and copy them
