@@ -1055,35 +1055,20 @@ impl<'a> Simulation<'a> {
                     // (or neither): whoever cannot move off past the other waits, then a
                     // pedestrian for a vehicle, a driver still to enter for one in the ring,
                     // else the one further ahead goes on.
-                    let runs_into = |a: usize, b: usize| {
+                    let meets = |a: usize, b: usize, projection: Projection, with_margin: bool| {
                         let me = &self.agents[a];
-                        self.first_contact(
-                            self.path(me.kind),
-                            me.s_m,
-                            me,
-                            &self.agents[b],
-                            Projection::OtherStands,
-                            true,
-                        )
-                        .is_some()
+                        let other = &self.agents[b];
+                        let path = self.path(me.kind);
+                        self.first_contact(path, me.s_m, me, other, projection, with_margin)
+                            .is_some()
                     };
+                    let runs_into = |a: usize, b: usize| meets(a, b, Projection::OtherStands, true);
                     let (i_hits, j_hits) = (runs_into(i, j), runs_into(j, i));
-                    // Whether it can move off past the other standing where it is, without
+                    // Whether it can move off past the other standing where it is without
                     // touching it (a bus standing in the entry queue, whose tail swings out
-                    // over the exit lane as it moves off, cannot pass a trailer that creeps
-                    // up beside it there).
-                    let passes = |a: usize, b: usize| {
-                        let me = &self.agents[a];
-                        self.first_contact(
-                            self.path(me.kind),
-                            me.s_m,
-                            me,
-                            &self.agents[b],
-                            Projection::PastStanding,
-                            false,
-                        )
-                        .is_none()
-                    };
+                    // over the exit lane as it moves off, cannot pass a trailer that crept up
+                    // beside it there).
+                    let passes = |a: usize, b: usize| !meets(a, b, Projection::PastStanding, false);
                     let walks = |a: usize| self.agents[a].class == AgentClass::Pedestrian;
                     let entered = |a: usize| self.agents[a].committed;
                     let i_goes = if i_hits != j_hits {
