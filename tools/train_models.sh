@@ -5,11 +5,12 @@
 # 490,000). The shipped models use 5 MSE epochs, as the method, then 40 NLL epochs instead
 # of its 3, the last 5 of them at a tenth of the learning rate (DECAY_EPOCHS): on this set the
 # validation loss was still falling after 3, 10 and 20 NLL epochs, and the lower rate at the
-# end helped 3D-A (validation loss -1.80 -> -1.95) while 3D's validation loss rose (its best
-# epoch stayed the 37th, though its later means are better); the best epoch on validation is
-# kept either way. (The shipped models then had a further stage each time the simulator's
-# traffic changed: a warm start, `train --init-from`, for 5 NLL epochs at 1e-4 on the
-# regenerated set; their command.txt lists every run.) About 50 to 60 minutes
+# end helped 3D-A (validation loss falling with its RMSE) while 3D's validation loss rose
+# steeply (its best epoch stays an earlier one, though its later means are better); the best
+# epoch on validation is kept either way. The shipped 3D and 3D-A are this script's run on the
+# current set; 2D and 3D-M are older (the same run on an older set, then a warm start,
+# `train --init-from`, for 5 NLL epochs at 1e-4 each time the simulator's traffic changed;
+# their command.txt lists every run). About 55 minutes
 # per model here with JOBS=2, which trains two variants side by side, one core each.
 # The test-split figures use 20,000 (per model) and 30,000 (the table) evenly spaced test samples.
 # OUT (default assets/models) is where the model folders go: train elsewhere and copy them
