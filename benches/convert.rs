@@ -11,7 +11,8 @@ use std::time::Instant;
 use polars::prelude::{CsvReadOptions, DataType, Field, PlSmallStr, Schema, SerReader};
 use roundview::bag::{Bag, write_mcap};
 use roundview::round::{
-    ColumnKind, DatasetFolder, TRACKS_COLUMNS, read_recording, write_recording,
+    ColumnKind, DatasetFolder, ReadOptions, TRACKS_COLUMNS, read_recording, read_recording_with,
+    write_recording,
 };
 use roundview::site::Site;
 use roundview::synth::{SynthConfig, simulate};
@@ -86,12 +87,23 @@ fn main() {
     let (parse_s, rows) = best_of(runs, || polars_parse(&files.tracks));
     let (read_s, recording) = best_of(runs, || read_recording(&files).expect("read"));
     let mcap = scratch.path().join("bench.mcap");
+    // As `roundview convert` reads: keeping the spelling, which writes the files back in
+    // memory and compares them with the input.
+    let keep_spelling = ReadOptions {
+        strict: false,
+        keep_spelling: true,
+    };
+    let (spelled_s, _) = best_of(runs, || {
+        read_recording_with(&files, keep_spelling).expect("read")
+    });
     let (convert_s, stats) = best_of(runs, || {
-        let recording = read_recording(&files).expect("read");
-        write_mcap(&recording, &site, &mcap, &mut |_, _| {}).expect("convert")
+        let recording = read_recording_with(&files, keep_spelling)
+            .expect("read")
+            .recording;
+        write_mcap(&recording, Some(&site), &mcap, &mut |_, _| {}).expect("convert")
     });
     let (write_s, _) = best_of(runs, || {
-        write_mcap(&recording, &site, &mcap, &mut |_, _| {}).expect("write")
+        write_mcap(&recording, Some(&site), &mcap, &mut |_, _| {}).expect("write")
     });
     let out = scratch.path().join("export");
     let (export_s, _) = best_of(runs, || {
@@ -113,6 +125,11 @@ fn main() {
         "read + validate the recording:             {:.3} s  ({:.2}x baseline)",
         read_s,
         read_s / parse_s
+    );
+    println!(
+        "read keeping the spelling (round trip):    {:.3} s  ({:.2}x baseline)",
+        spelled_s,
+        spelled_s / parse_s
     );
     println!(
         "write MCAP from memory:                    {:.3} s  ({:.2}x baseline)",

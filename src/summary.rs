@@ -19,6 +19,12 @@ pub struct RecordingSummary {
     pub recording_id: u32,
     /// Location id.
     pub location_id: u32,
+    /// The site the zones, areas and routes come from; `None` where roundview has no site
+    /// for the location (they are then left out).
+    pub site: Option<String>,
+    /// What the reader accepted but noticed (derived meta fields that disagree with the
+    /// tracks, a missing background image), one line each.
+    pub warnings: Vec<String>,
     /// Duration in s.
     pub duration_s: f64,
     /// Frame rate in Hz.
@@ -87,10 +93,10 @@ fn median(values: &mut [f64]) -> f64 {
     *m
 }
 
-/// Summarises a recording, with zones from `site`.
+/// Summarises a recording, with zones, areas and routes from `site` (left out without one).
 pub fn summarize(
     recording: &Recording,
-    site: &Site,
+    site: Option<&Site>,
     acceleration_threshold_mps2: f64,
 ) -> RecordingSummary {
     let tracks = &recording.tracks;
@@ -98,13 +104,15 @@ pub fn summarize(
     let (mut approach, mut ring, mut exit) = (Vec::new(), Vec::new(), Vec::new());
     let mut acceleration = [0usize; 3];
     let mut zones: BTreeMap<Option<ZoneId>, usize> = BTreeMap::new();
-    let arms: Vec<String> = site.arms.iter().map(|a| a.name.clone()).collect();
+    let arms: Vec<String> = site
+        .map(|s| s.arms.iter().map(|a| a.name.clone()).collect())
+        .unwrap_or_default();
     let mut entry_exit = vec![vec![0usize; arms.len()]; arms.len()];
     let mut incomplete = 0;
     let mut durations = Vec::new();
     let mut arrival = Vec::new();
     let mut hard = 0usize;
-    let arm_index = |name: &str| site.arms.iter().position(|a| a.name == name);
+    let arm_index = |name: &str| arms.iter().position(|a| a == name);
     for (track, rows) in recording.tracks_meta.iter().zip(&recording.track_rows) {
         by_class[track.class.index()] += 1;
         if track.class.is_vru() {
@@ -116,14 +124,15 @@ pub fn summarize(
         }
         let (mut entry_arm, mut exit_arm) = (None, None);
         for row in rows.clone() {
-            let zone = site.zone_at(tracks.x_m[row], tracks.y_m[row]);
-            *zones.entry(zone).or_default() += 1;
-            let class = AccelerationClass::of(
+            let acceleration_class = AccelerationClass::of(
                 tracks.lon_acceleration_mps2[row],
                 acceleration_threshold_mps2,
             );
-            acceleration[class as usize] += 1;
+            acceleration[acceleration_class as usize] += 1;
             hard += usize::from(tracks.lon_acceleration_mps2[row].abs() > 3.0);
+            let Some(site) = site else { continue };
+            let zone = site.zone_at(tracks.x_m[row], tracks.y_m[row]);
+            *zones.entry(zone).or_default() += 1;
             let speed = tracks.speed_mps(row);
             let Some(zone) = zone else { continue };
             match site.zone_kind(zone) {
@@ -150,7 +159,8 @@ pub fn summarize(
         }
         match (entry_arm, exit_arm) {
             (Some(from), Some(to)) => entry_exit[from][to] += 1,
-            _ => incomplete += 1,
+            _ if site.is_some() => incomplete += 1,
+            _ => {}
         }
     }
     let vehicle_rows: usize = acceleration.iter().sum();
@@ -158,6 +168,8 @@ pub fn summarize(
     RecordingSummary {
         recording_id: recording.meta.recording_id,
         location_id: recording.meta.location_id,
+        site: site.map(|s| s.name.clone()),
+        warnings: Vec::new(),
         duration_s: recording.meta.duration_s,
         frame_rate_hz: recording.meta.frame_rate_hz,
         rows: tracks.len(),
@@ -293,17 +305,24 @@ impl fmt::Display for RecordingSummary {
             .map(|(c, n)| format!("{c} {n}"))
             .collect();
         writeln!(f, "  tracks by class: {}", classes.join(", "))?;
+        for warning in &self.warnings {
+            writeln!(f, "  warning: {warning}")?;
+        }
         writeln!(
             f,
             "  median time in view per vehicle: {:.1} s",
             self.median_track_duration_s
         )?;
         let s = self.median_speed_mps;
-        writeln!(
-            f,
-            "  median vehicle speed: on arrival {:.1} m/s, approach lanes {:.1} m/s, ring {:.1} m/s, exit {:.1} m/s",
-            s.arrival, s.approach, s.ring, s.exit
-        )?;
+        if self.site.is_some() {
+            writeln!(
+                f,
+                "  median vehicle speed: on arrival {:.1} m/s, approach lanes {:.1} m/s, ring {:.1} m/s, exit {:.1} m/s",
+                s.arrival, s.approach, s.ring, s.exit
+            )?;
+        } else {
+            writeln!(f, "  median vehicle speed on arrival: {:.1} m/s", s.arrival)?;
+        }
         let shares: Vec<String> = self
             .acceleration_shares
             .iter()
@@ -320,6 +339,13 @@ impl fmt::Display for RecordingSummary {
             100.0 * self.hard_acceleration_share,
             self.overlapping_pairs
         )?;
+        if self.site.is_none() {
+            return writeln!(
+                f,
+                "  zones, areas and routes: roundview has no site for {}, so they do not apply",
+                crate::round::location_label(self.location_id)
+            );
+        }
         let zones: Vec<String> = self
             .rows_by_zone
             .iter()

@@ -31,12 +31,19 @@ pub const SITE_TOPIC: &str = "/scene/site";
 pub const POSES_TOPIC: &str = "/poses/vehicles";
 /// The frame tree, once at time 0 (`foxglove.FrameTransforms`).
 pub const TF_TOPIC: &str = "/tf";
+/// How the input files were spelled, once at time 0 (`roundview.Spelling`), only in files
+/// whose input was not in roundview's own spelling.
+pub const SPELLING_TOPIC: &str = "/round/spelling";
 /// Name of the metadata record with the recordingMeta row (keys = RounD's column names).
 pub const RECORDING_META_RECORD: &str = "round.recording_meta";
 /// Name of the metadata record that says what wrote the file.
 pub const SOURCE_RECORD: &str = "roundview.source";
 /// Media type of the background attachment.
 pub const PNG_MEDIA_TYPE: &str = "image/png";
+/// Name ending of the recording's own background image attachment (`02_background.png`).
+pub const BACKGROUND_SUFFIX: &str = "_background.png";
+/// Name of the background attachment drawn from the site for a recording without one.
+pub const DRAWN_BACKGROUND: &str = "background_from_site.png";
 /// Media type of the site-file attachment.
 pub const SITE_MEDIA_TYPE: &str = "application/toml";
 
@@ -96,7 +103,7 @@ mod tests {
         let recording = crate::synth::test_recording(60.0, 40.0, 7);
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("r.mcap");
-        write_mcap(&recording, &site, &path, &mut |_, _| {}).unwrap();
+        write_mcap(&recording, Some(&site), &path, &mut |_, _| {}).unwrap();
         let bag = Bag::open(&path).unwrap();
         let frames: Vec<_> = bag.frames(None).map(Result::unwrap).collect();
         assert!(frames.windows(2).all(|w| w[0].frame < w[1].frame));

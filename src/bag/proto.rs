@@ -17,6 +17,14 @@
 //!   repeated uint32 final_frame = 4; repeated uint32 num_frames = 5;
 //!   repeated double width = 6; repeated double length = 7; repeated string class = 8;
 //! }
+//! // How the three CSV files were spelled where the values do not say (only in files whose
+//! // input was not in roundview's own spelling).
+//! message Spelling {
+//!   uint32 recording_id = 1; bytes recording_meta = 2; bytes tracks_meta = 3;
+//!   bool tracks_crlf = 4; bool tracks_without_final_line_break = 5;
+//!   repeated string tracks_styles = 6; repeated uint64 cell_row = 7;
+//!   repeated uint32 cell_column = 8; repeated string cell_text = 9; bytes tracks_verbatim = 10;
+//! }
 //! ```
 
 use prost::Message;
@@ -29,6 +37,8 @@ use prost_types::{
 pub const TRACK_FRAME_SCHEMA: &str = "roundview.TrackFrame";
 /// Schema name of [`TracksMeta`].
 pub const TRACKS_META_SCHEMA: &str = "roundview.TracksMeta";
+/// Schema name of [`Spelling`].
+pub const SPELLING_SCHEMA: &str = "roundview.Spelling";
 
 /// The rows of `XX_tracks.csv` at one frame, column by column.
 #[derive(Clone, PartialEq, Message)]
@@ -155,6 +165,43 @@ pub struct TracksMeta {
     pub class: Vec<String>,
 }
 
+/// How the three CSV files were spelled where their values do not say
+/// ([`crate::round::Spelling`]); an empty `recording_meta`, `tracks_meta` or `tracks_verbatim`
+/// means "written back from the values".
+#[derive(Clone, PartialEq, Message)]
+pub struct Spelling {
+    /// recordingId.
+    #[prost(uint32, tag = "1")]
+    pub recording_id: u32,
+    /// `XX_recordingMeta.csv` as read, when its values write back otherwise.
+    #[prost(bytes = "vec", tag = "2")]
+    pub recording_meta: Vec<u8>,
+    /// `XX_tracksMeta.csv` as read, when its values write back otherwise.
+    #[prost(bytes = "vec", tag = "3")]
+    pub tracks_meta: Vec<u8>,
+    /// `XX_tracks.csv`'s lines end with CRLF.
+    #[prost(bool, tag = "4")]
+    pub tracks_crlf: bool,
+    /// `XX_tracks.csv`'s last line has no line break.
+    #[prost(bool, tag = "5")]
+    pub tracks_without_final_line_break: bool,
+    /// The style of each float column of `XX_tracks.csv` (`fixed4`, `shortest`, `python_repr`).
+    #[prost(string, repeated, tag = "6")]
+    pub tracks_styles: Vec<String>,
+    /// Data row (0-based) of each cell kept as read.
+    #[prost(uint64, repeated, tag = "7")]
+    pub cell_row: Vec<u64>,
+    /// Column (0-based) of each cell kept as read.
+    #[prost(uint32, repeated, tag = "8")]
+    pub cell_column: Vec<u32>,
+    /// Text of each cell kept as read.
+    #[prost(string, repeated, tag = "9")]
+    pub cell_text: Vec<String>,
+    /// `XX_tracks.csv` as read, when styles and cells cannot reproduce it.
+    #[prost(bytes = "vec", tag = "10")]
+    pub tracks_verbatim: Vec<u8>,
+}
+
 fn field(name: &str, number: i32, kind: Type, repeated: bool) -> FieldDescriptorProto {
     FieldDescriptorProto {
         name: Some(name.to_string()),
@@ -233,4 +280,91 @@ pub fn tracks_meta_descriptor() -> Vec<u8> {
         ],
         ..Default::default()
     })
+}
+
+/// The `FileDescriptorSet` of [`Spelling`].
+pub fn spelling_descriptor() -> Vec<u8> {
+    descriptor_set(DescriptorProto {
+        name: Some("Spelling".into()),
+        field: vec![
+            field("recording_id", 1, Type::Uint32, false),
+            field("recording_meta", 2, Type::Bytes, false),
+            field("tracks_meta", 3, Type::Bytes, false),
+            field("tracks_crlf", 4, Type::Bool, false),
+            field("tracks_without_final_line_break", 5, Type::Bool, false),
+            field("tracks_styles", 6, Type::String, true),
+            field("cell_row", 7, Type::Uint64, true),
+            field("cell_column", 8, Type::Uint32, true),
+            field("cell_text", 9, Type::String, true),
+            field("tracks_verbatim", 10, Type::Bytes, false),
+        ],
+        ..Default::default()
+    })
+}
+
+impl Spelling {
+    /// The message of a recording's spelling.
+    pub fn of(recording_id: u32, spelling: &crate::round::Spelling) -> Spelling {
+        let tracks = &spelling.tracks;
+        Spelling {
+            recording_id,
+            recording_meta: spelling.recording_meta.clone().unwrap_or_default(),
+            tracks_meta: spelling.tracks_meta.clone().unwrap_or_default(),
+            tracks_crlf: tracks.crlf,
+            tracks_without_final_line_break: !tracks.final_line_break,
+            tracks_styles: tracks.styles.iter().map(|s| s.name()).collect(),
+            cell_row: tracks.cells.iter().map(|c| c.row).collect(),
+            cell_column: tracks.cells.iter().map(|c| u32::from(c.column)).collect(),
+            cell_text: tracks.cells.iter().map(|c| c.text.clone()).collect(),
+            tracks_verbatim: tracks.verbatim.clone().unwrap_or_default(),
+        }
+    }
+
+    /// The spelling this message describes, or what is wrong with it.
+    pub fn to_spelling(&self) -> Result<crate::round::Spelling, String> {
+        use crate::round::{Cell, NumberStyle, TRACKS_FLOAT_COLUMNS, TracksSpelling};
+        let non_empty = |bytes: &Vec<u8>| (!bytes.is_empty()).then(|| bytes.clone());
+        let styles = self
+            .tracks_styles
+            .iter()
+            .map(|name| NumberStyle::parse(name).ok_or_else(|| format!("unknown style `{name}`")))
+            .collect::<Result<Vec<_>, _>>()?;
+        if styles.len() != TRACKS_FLOAT_COLUMNS {
+            return Err(format!(
+                "{} styles for the {TRACKS_FLOAT_COLUMNS} float columns",
+                styles.len()
+            ));
+        }
+        let n = self.cell_row.len();
+        if self.cell_column.len() != n || self.cell_text.len() != n {
+            return Err("cell columns of different lengths".into());
+        }
+        let cells = (0..n)
+            .map(|i| {
+                Ok(Cell {
+                    row: self.cell_row[i],
+                    column: u16::try_from(self.cell_column[i])
+                        .map_err(|_| format!("cell column {} out of range", self.cell_column[i]))?,
+                    text: self.cell_text[i].clone(),
+                })
+            })
+            .collect::<Result<Vec<_>, String>>()?;
+        if cells
+            .windows(2)
+            .any(|w| (w[0].row, w[0].column) >= (w[1].row, w[1].column))
+        {
+            return Err("cells out of order".into());
+        }
+        Ok(crate::round::Spelling {
+            recording_meta: non_empty(&self.recording_meta),
+            tracks_meta: non_empty(&self.tracks_meta),
+            tracks: TracksSpelling {
+                crlf: self.tracks_crlf,
+                final_line_break: !self.tracks_without_final_line_break,
+                styles,
+                cells,
+                verbatim: non_empty(&self.tracks_verbatim),
+            },
+        })
+    }
 }

@@ -9,10 +9,10 @@ use std::path::{Path, PathBuf};
 use mcap::Summary;
 use prost::Message;
 
-use super::proto::{TrackFrame, TracksMeta};
+use super::proto::{self, TrackFrame, TracksMeta};
 use super::{BagError, frame_nanos};
 use crate::round::{
-    AgentClass, Recording, RecordingMeta, TrackMeta, Tracks, recording_meta_from_fields,
+    AgentClass, Recording, RecordingMeta, Spelling, TrackMeta, Tracks, recording_meta_from_fields,
 };
 
 /// The largest chunk (uncompressed) roundview reads; its writer's chunks are a few MB.
@@ -25,6 +25,7 @@ pub struct Bag {
     summary: Summary,
     tracks_channel: u16,
     tracks_meta_channel: u16,
+    spelling_channel: Option<u16>,
     meta: RecordingMeta,
 }
 
@@ -60,6 +61,8 @@ pub struct BagInfo {
     pub chunks: (usize, String),
     /// Number of tracks.
     pub tracks: usize,
+    /// The site the zones come from (`None`: roundview had no site for the location).
+    pub site: Option<String>,
 }
 
 impl Bag {
@@ -102,6 +105,7 @@ impl Bag {
         };
         let tracks_channel = channel(super::TRACKS_TOPIC)?;
         let tracks_meta_channel = channel(super::TRACKS_META_TOPIC)?;
+        let spelling_channel = channel(super::SPELLING_TOPIC).ok();
         let index = summary
             .metadata_indexes
             .iter()
@@ -125,6 +129,7 @@ impl Bag {
             summary,
             tracks_channel,
             tracks_meta_channel,
+            spelling_channel,
             meta,
         })
     }
@@ -314,31 +319,57 @@ impl Bag {
             .collect()
     }
 
-    fn attachment_with(&self, media_type: &str) -> Result<Option<Vec<u8>>, BagError> {
-        let Some(index) = self
-            .summary
-            .attachment_indexes
-            .iter()
-            .find(|a| a.media_type == media_type)
-        else {
+    fn attachment_where(
+        &self,
+        wanted: impl Fn(&mcap::records::AttachmentIndex) -> bool,
+    ) -> Result<Option<Vec<u8>>, BagError> {
+        let Some(index) = self.summary.attachment_indexes.iter().find(|a| wanted(a)) else {
             return Ok(None);
         };
         let attachment = mcap::read::attachment(&self.data, index).map_err(self.fail())?;
         Ok(Some(attachment.data.into_owned()))
     }
 
-    /// The background image (PNG bytes).
-    pub fn background_png(&self) -> Result<Vec<u8>, BagError> {
-        self.attachment_with(super::PNG_MEDIA_TYPE)?.ok_or_else(|| {
-            BagError::content(&self.path, "no background image attachment (image/png)")
+    /// The recording's own background image (PNG bytes), if it came with one.
+    pub fn background_png(&self) -> Result<Option<Vec<u8>>, BagError> {
+        self.attachment_where(|a| {
+            a.media_type == super::PNG_MEDIA_TYPE && a.name.ends_with(super::BACKGROUND_SUFFIX)
         })
     }
 
-    /// The site file the recording was converted with, if it is attached.
+    /// The image to draw under the traffic: the recording's own background, else the one
+    /// drawn from the site at conversion, else none.
+    pub fn display_background_png(&self) -> Result<Option<Vec<u8>>, BagError> {
+        match self.background_png()? {
+            Some(png) => Ok(Some(png)),
+            None => self.attachment_where(|a| a.name == super::DRAWN_BACKGROUND),
+        }
+    }
+
+    /// The site file the recording was converted with, if it is attached (none for a
+    /// location roundview has no site for).
     pub fn site_toml(&self) -> Result<Option<String>, BagError> {
         Ok(self
-            .attachment_with(super::SITE_MEDIA_TYPE)?
+            .attachment_where(|a| a.media_type == super::SITE_MEDIA_TYPE)?
             .map(|bytes| String::from_utf8_lossy(&bytes).into_owned()))
+    }
+
+    /// How the input files were spelled (roundview's own spelling when the file has no
+    /// spelling channel).
+    pub fn spelling(&self) -> Result<Spelling, BagError> {
+        let Some(channel) = self.spelling_channel else {
+            return Ok(Spelling::default());
+        };
+        let messages = self.messages_in(channel, 0, u64::MAX)?;
+        let Some((_, data)) = messages.first() else {
+            return Ok(Spelling::default());
+        };
+        let bad =
+            |e: String| BagError::content(&self.path, format!("{}: {e}", super::SPELLING_TOPIC));
+        proto::Spelling::decode(data.as_slice())
+            .map_err(|e| bad(e.to_string()))?
+            .to_spelling()
+            .map_err(bad)
     }
 
     /// Frames in time order, optionally only `first..=last`, read one chunk at a time.
@@ -370,8 +401,10 @@ impl Bag {
         let mut frames: Vec<TrackFrame> = per_chunk.into_iter().flatten().collect();
         frames.sort_by_key(|f| f.frame);
         let tracks = regroup_by_track(&self.path, &frames, &tracks_meta)?;
-        let background = self.background_png()?;
-        let recording = Recording::from_parts(self.meta.clone(), tracks_meta, tracks, background);
+        let background = self.background_png()?.unwrap_or_default();
+        let mut recording =
+            Recording::from_parts(self.meta.clone(), tracks_meta, tracks, background);
+        recording.spelling = self.spelling()?;
         check_consistent(&self.path, &recording)?;
         Ok(recording)
     }
@@ -400,11 +433,19 @@ impl Bag {
             .collect();
         channels.sort_by(|a, b| a.topic.cmp(&b.topic));
         let mut metadata = BTreeMap::new();
+        let mut site = None;
         for index in &self.summary.metadata_indexes {
             if index.name == super::RECORDING_META_RECORD {
                 metadata = mcap::read::metadata(&self.data, index)
                     .map_err(self.fail())?
                     .metadata;
+            } else if index.name == super::SOURCE_RECORD {
+                site = mcap::read::metadata(&self.data, index)
+                    .map_err(self.fail())?
+                    .metadata
+                    .get("site")
+                    .filter(|name| *name != "none")
+                    .cloned();
             }
         }
         let compression = self
@@ -432,6 +473,7 @@ impl Bag {
                 .collect(),
             chunks: (self.summary.chunk_indexes.len(), compression),
             tracks: self.tracks_meta()?.len(),
+            site,
         })
     }
 }

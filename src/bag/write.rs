@@ -14,7 +14,7 @@ use prost::Message;
 use super::proto::{self, TrackFrame, TracksMeta};
 use super::{BagError, scene};
 use crate::round::{Recording, recording_meta_fields, temporary_path};
-use crate::site::Site;
+use crate::site::{Site, render_background_png};
 
 /// What a conversion wrote.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -31,9 +31,10 @@ struct Channels {
     tracks: u16,
     tracks_meta: u16,
     road_users: u16,
-    site: u16,
+    site: Option<u16>,
     poses: u16,
     tf: u16,
+    spelling: Option<u16>,
 }
 
 fn mcap_error(path: &Path) -> impl Fn(mcap::McapError) -> BagError + '_ {
@@ -67,6 +68,8 @@ fn channel_metadata(latched: bool) -> BTreeMap<String, String> {
 
 fn add_channels<W: std::io::Write + std::io::Seek>(
     writer: &mut Writer<W>,
+    with_site: bool,
+    with_spelling: bool,
 ) -> Result<Channels, mcap::McapError> {
     let tracks_schema = writer.add_schema(
         proto::TRACK_FRAME_SCHEMA,
@@ -96,11 +99,14 @@ fn add_channels<W: std::io::Write + std::io::Seek>(
             super::ROAD_USERS_TOPIC,
             false,
         )?,
-        site: add_foxglove_channel::<foxglove::schemas::SceneUpdate, _>(
-            writer,
-            super::SITE_TOPIC,
-            true,
-        )?,
+        site: match with_site {
+            true => Some(add_foxglove_channel::<foxglove::schemas::SceneUpdate, _>(
+                writer,
+                super::SITE_TOPIC,
+                true,
+            )?),
+            false => None,
+        },
         poses: add_foxglove_channel::<foxglove::schemas::PosesInFrame, _>(
             writer,
             super::POSES_TOPIC,
@@ -111,6 +117,22 @@ fn add_channels<W: std::io::Write + std::io::Seek>(
             super::TF_TOPIC,
             true,
         )?,
+        spelling: match with_spelling {
+            true => {
+                let schema = writer.add_schema(
+                    proto::SPELLING_SCHEMA,
+                    "protobuf",
+                    &proto::spelling_descriptor(),
+                )?;
+                Some(writer.add_channel(
+                    schema,
+                    super::SPELLING_TOPIC,
+                    "protobuf",
+                    &channel_metadata(true),
+                )?)
+            }
+            false => None,
+        },
     })
 }
 
@@ -196,11 +218,13 @@ fn encode<T: Encode>(message: &T, buffer: &mut Vec<u8>) -> Result<(), String> {
     message.encode(buffer).map_err(|e| e.to_string())
 }
 
-/// Writes `recording` (at `site`) as an MCAP file at `path`, through a temporary file that
-/// replaces `path` only when complete. `progress(done, total)` is called per frame.
+/// Writes `recording` (at `site`, when roundview has a site for its location) as an MCAP
+/// file at `path`, through a temporary file that replaces `path` only when complete.
+/// Without a site the file holds no zones; without a background image of its own it holds
+/// one drawn from the site (or none). `progress(done, total)` is called per frame.
 pub fn write_mcap(
     recording: &Recording,
-    site: &Site,
+    site: Option<&Site>,
     path: &Path,
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<ConvertStats, BagError> {
@@ -220,7 +244,7 @@ pub fn write_mcap(
 
 fn write_to(
     recording: &Recording,
-    site: &Site,
+    site: Option<&Site>,
     path: &Path,
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<ConvertStats, BagError> {
@@ -240,7 +264,18 @@ fn write_to(
     let mut writer = options
         .create(BufWriter::with_capacity(1 << 20, file))
         .map_err(&fail)?;
-    let channels = add_channels(&mut writer).map_err(&fail)?;
+    let channels = add_channels(
+        &mut writer,
+        site.is_some(),
+        !recording.spelling.is_default(),
+    )
+    .map_err(&fail)?;
+    let drawn_background = match (recording.background_png.is_empty(), site) {
+        (true, Some(site)) => Some(render_background_png(site).map_err(|e| {
+            BagError::content(path, format!("cannot draw the site's background: {e}"))
+        })?),
+        _ => None,
+    };
 
     let meta: BTreeMap<String, String> = recording_meta_fields(&recording.meta)
         .into_iter()
@@ -252,12 +287,35 @@ fn write_to(
             metadata: meta,
         })
         .map_err(&fail)?;
+    let background = if !recording.background_png.is_empty() {
+        "the recording's own"
+    } else if drawn_background.is_some() {
+        "drawn from the site"
+    } else {
+        "none"
+    };
     let source = BTreeMap::from([
         (
             "writer".to_string(),
             format!("roundview {}", env!("CARGO_PKG_VERSION")),
         ),
-        ("site".to_string(), site.name.clone()),
+        ("dataset".to_string(), "rounD".to_string()),
+        (
+            "location".to_string(),
+            crate::round::location_label(recording.meta.location_id),
+        ),
+        (
+            "site".to_string(),
+            site.map_or("none".to_string(), |s| s.name.clone()),
+        ),
+        ("background".to_string(), background.to_string()),
+        (
+            "background_m_per_px".to_string(),
+            format!(
+                "{}",
+                recording.meta.ortho_px_to_meter * crate::round::ROUND_BACKGROUND_DOWNSCALE
+            ),
+        ),
     ]);
     writer
         .write_metadata(&Metadata {
@@ -266,24 +324,39 @@ fn write_to(
         })
         .map_err(&fail)?;
     let id = recording.meta.recording_id;
-    writer
-        .attach(&Attachment {
-            log_time: 0,
-            create_time: 0,
-            name: format!("{id:02}_background.png"),
-            media_type: super::PNG_MEDIA_TYPE.into(),
-            data: Cow::Borrowed(&recording.background_png),
-        })
-        .map_err(&fail)?;
-    writer
-        .attach(&Attachment {
-            log_time: 0,
-            create_time: 0,
-            name: "site.toml".into(),
-            media_type: super::SITE_MEDIA_TYPE.into(),
-            data: Cow::Borrowed(site.source_toml.as_bytes()),
-        })
-        .map_err(&fail)?;
+    let mut attachments = Vec::new();
+    if !recording.background_png.is_empty() {
+        attachments.push((
+            format!("{id:02}{}", super::BACKGROUND_SUFFIX),
+            super::PNG_MEDIA_TYPE,
+            recording.background_png.as_slice(),
+        ));
+    }
+    if let Some(drawn) = &drawn_background {
+        attachments.push((
+            super::DRAWN_BACKGROUND.to_string(),
+            super::PNG_MEDIA_TYPE,
+            drawn.as_slice(),
+        ));
+    }
+    if let Some(site) = site {
+        attachments.push((
+            "site.toml".to_string(),
+            super::SITE_MEDIA_TYPE,
+            site.source_toml.as_bytes(),
+        ));
+    }
+    for (name, media_type, data) in attachments {
+        writer
+            .attach(&Attachment {
+                log_time: 0,
+                create_time: 0,
+                name,
+                media_type: media_type.into(),
+                data: Cow::Borrowed(data),
+            })
+            .map_err(&fail)?;
+    }
 
     let mut buffer = Vec::with_capacity(1 << 16);
     let mut sequence = 0u32;
@@ -305,8 +378,15 @@ fn write_to(
         |what: &str, e: String| BagError::content(path, format!("cannot encode {what}: {e}"));
     let meta_bytes = tracks_meta(recording).encode_to_vec();
     put(&mut writer, channels.tracks_meta, 0, &meta_bytes).map_err(&fail)?;
-    encode(&scene::site_scene(site), &mut buffer).map_err(|e| encode_error("the site scene", e))?;
-    put(&mut writer, channels.site, 0, &buffer).map_err(&fail)?;
+    if let (Some(site), Some(channel)) = (site, channels.site) {
+        encode(&scene::site_scene(site), &mut buffer)
+            .map_err(|e| encode_error("the site scene", e))?;
+        put(&mut writer, channel, 0, &buffer).map_err(&fail)?;
+    }
+    if let Some(channel) = channels.spelling {
+        let spelling = proto::Spelling::of(id, &recording.spelling).encode_to_vec();
+        put(&mut writer, channel, 0, &spelling).map_err(&fail)?;
+    }
     encode(&scene::frame_transforms(recording), &mut buffer)
         .map_err(|e| encode_error("the frame tree", e))?;
     put(&mut writer, channels.tf, 0, &buffer).map_err(&fail)?;

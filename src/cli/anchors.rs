@@ -5,9 +5,11 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Args;
 
+use super::inputs;
 use crate::config::MethodConfig;
 use crate::dataset::{Split, compute_anchors, render_anchors_png, samples_of};
 use crate::model::TrainingConfig;
+use crate::round::RecordingIds;
 
 /// Arguments of `roundview anchors`.
 #[derive(Debug, Args)]
@@ -15,26 +17,35 @@ pub struct AnchorsArgs {
     /// A dataset folder (or one recording).
     #[arg(long)]
     pub data: PathBuf,
-    /// Only these recordings (comma-separated ids).
-    #[arg(long, value_delimiter = ',')]
-    pub recordings: Option<Vec<u32>>,
+    /// Only these recordings: ids and ranges, e.g. `2-23` or `0,1,5-9`.
+    #[arg(long)]
+    pub recordings: Option<RecordingIds>,
+    /// Use the recordings at this location (default: the site's location).
+    #[arg(long)]
+    pub location: Option<u32>,
     /// Where to write the anchors (JSON).
     #[arg(long, short)]
     pub out: PathBuf,
     /// Also draw them into this PNG.
     #[arg(long)]
     pub png: Option<PathBuf>,
-    /// Site file (default: the embedded Neuweiler site).
+    /// Site file for the location (default: the embedded site of the location).
     #[arg(long)]
     pub site: Option<PathBuf>,
 }
 
 /// Runs `roundview anchors`.
 pub fn run(args: AnchorsArgs) -> anyhow::Result<()> {
-    let site = super::load_site(args.site.as_deref())?;
+    let (location, site) = inputs::location_and_site(args.location, args.site.as_deref())?;
     let method = MethodConfig::default();
     let training = TrainingConfig::default();
-    let set = samples_of(&args.data, args.recordings.as_deref(), &site, &method)
+    let recordings = inputs::at_location(
+        inputs::find(std::slice::from_ref(&args.data), args.recordings.as_ref())?,
+        location,
+        "anchors are the maneuvers of one site (--location chooses it)",
+        false,
+    )?;
+    let set = samples_of(&recordings, &site, &method)
         .with_context(|| format!("failed to read samples from {}", args.data.display()))?;
     let train = set.indices(Split::Train);
     let anchors = compute_anchors(

@@ -1,28 +1,44 @@
-//! `roundview convert`: RounD recordings -> MCAP, one file per recording.
+//! `roundview convert`: RounD recordings -> MCAP, one file per recording, the recordings of
+//! a folder in parallel.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::time::Instant;
 
 use anyhow::Context;
 use clap::Args;
 
-use crate::bag::write_mcap;
-use crate::round::resolve_recordings;
+use super::inputs;
+use crate::bag::{ConvertStats, write_mcap};
+use crate::round::{ReadOptions, RecordingFiles, RecordingIds, location_label};
+use crate::site::Site;
 
 /// Arguments of `roundview convert`.
 #[derive(Debug, Args)]
 pub struct ConvertArgs {
-    /// A recording (one of its files) or a dataset folder.
-    pub input: PathBuf,
+    /// Recordings: dataset folders, data/ folders or a recording's files (a shell glob
+    /// works).
+    #[arg(required = true)]
+    pub inputs: Vec<PathBuf>,
     /// Output: a .mcap file for one recording, a folder for several (written as XX.mcap).
     #[arg(long, short)]
     pub output: PathBuf,
-    /// Only these recordings of a folder (comma-separated ids).
-    #[arg(long, value_delimiter = ',')]
-    pub recordings: Option<Vec<u32>>,
-    /// Site file drawn as zones and attached (default: the embedded Neuweiler site).
+    /// Only these recordings: ids and ranges, e.g. `2-23` or `0,1,5-9`.
+    #[arg(long)]
+    pub recordings: Option<RecordingIds>,
+    /// Site file for the recordings at its location (default: the embedded site of each
+    /// recording's location; recordings at a location without one are converted without
+    /// zones).
     #[arg(long)]
     pub site: Option<PathBuf>,
+    /// Refuse a recording whose derived meta fields (counts, duration, numFrames) disagree
+    /// with its tracks, instead of converting it with a warning.
+    #[arg(long)]
+    pub strict: bool,
+    /// Recordings converted at once (default: one per processor).
+    #[arg(long)]
+    pub jobs: Option<usize>,
 }
 
 fn output_path(args: &ConvertArgs, recording_id: u32, several: bool) -> PathBuf {
@@ -33,12 +49,76 @@ fn output_path(args: &ConvertArgs, recording_id: u32, several: bool) -> PathBuf 
     }
 }
 
+/// One recording converted: what `convert` prints about it.
+struct Converted {
+    output: PathBuf,
+    stats: ConvertStats,
+    minutes: f64,
+    seconds: f64,
+    notes: Vec<String>,
+}
+
+fn convert_one(
+    files: &RecordingFiles,
+    chosen: Option<&Site>,
+    output: &Path,
+    strict: bool,
+) -> anyhow::Result<Converted> {
+    let started = Instant::now();
+    let options = ReadOptions {
+        strict,
+        keep_spelling: true,
+    };
+    let reading = inputs::read(files, options)?;
+    let recording = &reading.recording;
+    let site = Site::for_location(recording.meta.location_id, chosen);
+    let mut notes: Vec<String> = reading
+        .warnings
+        .iter()
+        .map(|w| format!("warning: {w}"))
+        .collect();
+    if site.is_none() {
+        notes.push(format!(
+            "no site for {}: written without zones",
+            location_label(recording.meta.location_id)
+        ));
+    }
+    if !recording.spelling.is_default() {
+        notes.push("kept the input's own spelling (numbers, line endings) for export".into());
+    }
+    let stats = write_mcap(recording, site.as_ref(), output, &mut |_, _| {})
+        .with_context(|| format!("failed to write {}", output.display()))?;
+    Ok(Converted {
+        output: output.to_path_buf(),
+        stats,
+        minutes: recording.meta.duration_s / 60.0,
+        seconds: started.elapsed().as_secs_f64(),
+        notes,
+    })
+}
+
+fn report(converted: &Converted) -> String {
+    let mut text = format!(
+        "wrote {}: {} frames, {} messages, {:.1} MB ({:.2} MB per recording-minute) in {:.2} s\n",
+        super::shown(&converted.output).display(),
+        converted.stats.frames,
+        converted.stats.messages,
+        converted.stats.bytes as f64 / 1e6,
+        converted.stats.bytes as f64 / 1e6 / converted.minutes.max(1e-9),
+        converted.seconds
+    );
+    for note in &converted.notes {
+        text.push_str(&format!("  {note}\n"));
+    }
+    text
+}
+
 /// Runs `roundview convert`.
 pub fn run(args: ConvertArgs, progress: bool) -> anyhow::Result<()> {
-    let site = super::load_site(args.site.as_deref())?;
-    let recordings = resolve_recordings(&args.input, args.recordings.as_deref())
-        .with_context(|| format!("failed to find recordings in {}", args.input.display()))?;
-    let several = recordings.len() > 1 || args.input.is_dir() && args.output.extension().is_none();
+    let chosen = inputs::chosen_site(args.site.as_deref())?;
+    let recordings = inputs::find(&args.inputs, args.recordings.as_ref())?;
+    let several = recordings.len() > 1
+        || args.inputs.iter().any(|p| p.is_dir()) && args.output.extension().is_none();
     if several {
         std::fs::create_dir_all(&args.output).with_context(|| {
             format!(
@@ -53,30 +133,73 @@ pub fn run(args: ConvertArgs, progress: bool) -> anyhow::Result<()> {
     {
         anyhow::bail!("the output folder {} does not exist", parent.display());
     }
-    for files in &recordings {
-        let started = Instant::now();
-        let recording = super::read_at_site(files, &site)?;
-        let output = output_path(&args, files.recording_id, several);
-        let bar = super::progress_bar(progress, &format!("converting {:02}", files.recording_id));
-        let mut report = |done: u64, total: u64| {
-            if let Some(bar) = &bar {
-                bar.set_length(total);
-                bar.set_position(done);
-            }
-        };
-        let stats = write_mcap(&recording, &site, &output, &mut report)
-            .with_context(|| format!("failed to write {}", output.display()))?;
-        if let Some(bar) = bar {
-            bar.finish_and_clear();
+    let started = Instant::now();
+    let jobs = args
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .clamp(1, recordings.len());
+    let bar = super::progress_bar(progress && several, "converting").inspect(|bar| {
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{msg} [{bar:40}] {pos}/{len} recordings ({eta})",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+            .progress_chars("=> "),
+        );
+        bar.set_length(recordings.len() as u64);
+    });
+    // Workers take the next recording until none is left or one has failed; each output is
+    // written through a temporary file, so a failure leaves no partial MCAP.
+    let next = AtomicUsize::new(0);
+    let failed = AtomicBool::new(false);
+    let results: Mutex<Vec<(usize, anyhow::Result<Converted>)>> = Mutex::new(Vec::new());
+    std::thread::scope(|scope| {
+        for _ in 0..jobs {
+            scope.spawn(|| {
+                while !failed.load(Ordering::Relaxed) {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    let Some(files) = recordings.get(i) else {
+                        break;
+                    };
+                    let output = output_path(&args, files.recording_id, several);
+                    let result = convert_one(files, chosen.as_ref(), &output, args.strict);
+                    if result.is_err() {
+                        failed.store(true, Ordering::Relaxed);
+                    }
+                    if let Some(bar) = &bar {
+                        bar.inc(1);
+                    }
+                    if let Ok(mut results) = results.lock() {
+                        results.push((i, result));
+                    }
+                }
+            });
         }
-        let minutes = recording.meta.duration_s / 60.0;
+    });
+    if let Some(bar) = &bar {
+        bar.finish_and_clear();
+    }
+    let mut results = results.into_inner().unwrap_or_default();
+    results.sort_by_key(|(i, _)| *i);
+    let mut converted = Vec::new();
+    for (_, result) in results {
+        converted.push(result?);
+    }
+    for c in &converted {
+        super::print(&report(c))?;
+    }
+    if several {
+        let minutes: f64 = converted.iter().map(|c| c.minutes).sum();
         super::print(&format!(
-            "wrote {}: {} frames, {} messages, {:.1} MB ({:.2} MB per recording-minute) in {:.2} s\n",
-            super::shown(&output).display(),
-            stats.frames,
-            stats.messages,
-            stats.bytes as f64 / 1e6,
-            stats.bytes as f64 / 1e6 / minutes.max(1e-9),
+            "converted {} recordings ({}; {:.0} minutes of traffic) in {:.1} s with {jobs} at a time\n",
+            converted.len(),
+            inputs::id_ranges(
+                &recordings
+                    .iter()
+                    .map(|f| f.recording_id)
+                    .collect::<Vec<_>>()
+            ),
+            minutes,
             started.elapsed().as_secs_f64()
         ))?;
     }

@@ -40,7 +40,7 @@ pub fn run(args: DemoArgs, progress: bool) -> anyhow::Result<()> {
     let mcap = args.out.join("demo.mcap");
     write_mcap(
         &recording,
-        &crate::site::Site::neuweiler(),
+        Some(&crate::site::Site::neuweiler()),
         &mcap,
         &mut |_, _| {},
     )

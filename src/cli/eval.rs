@@ -5,12 +5,14 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Args;
 
+use super::inputs;
 use crate::dataset::{Split, samples_of};
 use crate::metrics::{
     Figures, comparison_table, evaluate_baseline_per_sample, evaluate_model_per_sample,
     paired_bootstrap, table,
 };
 use crate::model::{Baseline, Predictor};
+use crate::round::RecordingIds;
 
 /// Arguments of `roundview eval`.
 #[derive(Debug, Args)]
@@ -18,9 +20,10 @@ pub struct EvalArgs {
     /// A dataset folder (or one recording).
     #[arg(long)]
     pub data: PathBuf,
-    /// Only these recordings (comma-separated ids).
-    #[arg(long, value_delimiter = ',')]
-    pub recordings: Option<Vec<u32>>,
+    /// Only these recordings: ids and ranges, e.g. `2-23` or `0,1,5-9`. A folder run uses
+    /// the recordings at the models' location and says which it skipped.
+    #[arg(long)]
+    pub recordings: Option<RecordingIds>,
     /// Model directories (comma-separated), e.g. assets/models/2d,assets/models/3d-a.
     #[arg(long, value_delimiter = ',', required = true)]
     pub models: Vec<PathBuf>,
@@ -45,7 +48,7 @@ pub struct EvalArgs {
     /// Resamples of that bootstrap.
     #[arg(long, default_value_t = 1000)]
     pub resamples: usize,
-    /// Site file (default: the embedded Neuweiler site).
+    /// Site file for the models' location (default: the embedded site of the location).
     #[arg(long)]
     pub site: Option<PathBuf>,
 }
@@ -65,7 +68,7 @@ pub enum SplitArg {
 
 /// Runs `roundview eval`.
 pub fn run(args: EvalArgs) -> anyhow::Result<()> {
-    let site = super::load_site(args.site.as_deref())?;
+    let chosen = inputs::chosen_site(args.site.as_deref())?;
     let predictors = args
         .models
         .iter()
@@ -75,7 +78,29 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         })
         .collect::<anyhow::Result<Vec<_>>>()?;
     let method = &predictors[0].config.method;
-    let set = samples_of(&args.data, args.recordings.as_deref(), &site, method)
+    let location = predictors[0].config.location_id;
+    if let Some((dir, other)) = args
+        .models
+        .iter()
+        .zip(&predictors)
+        .find(|(_, p)| p.config.location_id != location)
+    {
+        anyhow::bail!(
+            "the model {} is for {}, but {} is for {}: evaluate models of one location together",
+            dir.display(),
+            crate::round::location_label(other.config.location_id),
+            args.models[0].display(),
+            crate::round::location_label(location)
+        );
+    }
+    let site = inputs::site_of_location(location, chosen.as_ref())?;
+    let recordings = inputs::at_location(
+        inputs::find(std::slice::from_ref(&args.data), args.recordings.as_ref())?,
+        location,
+        "the models are for another location",
+        false,
+    )?;
+    let set = samples_of(&recordings, &site, method)
         .with_context(|| format!("failed to read samples from {}", args.data.display()))?;
     let split = match args.split {
         SplitArg::Train => Some(Split::Train),

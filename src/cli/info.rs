@@ -46,6 +46,14 @@ pub fn run(args: InfoArgs) -> anyhow::Result<()> {
         end as f64 / 1e9
     )?;
     writeln!(out, "  chunks: {} ({})", info.chunks.0, info.chunks.1)?;
+    match &info.site {
+        Some(site) => writeln!(out, "  site: {site} (zones, labels and predictions apply)")?,
+        None => writeln!(
+            out,
+            "  site: none for {}: zones, labels and predictions do not apply",
+            crate::round::location_label(meta.location_id)
+        )?,
+    }
     writeln!(out, "  channels:")?;
     for c in &info.channels {
         writeln!(

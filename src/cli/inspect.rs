@@ -2,24 +2,32 @@
 
 use std::path::PathBuf;
 
-use anyhow::Context;
 use clap::Args;
 
+use super::inputs;
 use crate::config::MethodConfig;
-use crate::round::resolve_recordings;
+use crate::round::{ReadOptions, RecordingIds};
+use crate::site::Site;
 use crate::summary::{overlaps_table, summarize};
 
 /// Arguments of `roundview inspect`.
 #[derive(Debug, Args)]
 pub struct InspectArgs {
-    /// A dataset folder, its data/ folder, or one file of a recording (XX_tracks.csv).
-    pub input: PathBuf,
-    /// Only these recordings of a folder (comma-separated ids).
-    #[arg(long, value_delimiter = ',')]
-    pub recordings: Option<Vec<u32>>,
-    /// Site file for the zones (default: the embedded Neuweiler site).
+    /// Recordings: dataset folders, data/ folders or a recording's files (XX_tracks.csv; a
+    /// shell glob works).
+    #[arg(required = true)]
+    pub inputs: Vec<PathBuf>,
+    /// Only these recordings: ids and ranges, e.g. `2-23` or `0,1,5-9`.
+    #[arg(long)]
+    pub recordings: Option<RecordingIds>,
+    /// Site file for the zones of the recordings at its location (default: the embedded site
+    /// of each recording's location; without one, zones and routes are left out).
     #[arg(long)]
     pub site: Option<PathBuf>,
+    /// Refuse a recording whose derived meta fields disagree with its tracks (without it,
+    /// that is a warning in the summary).
+    #[arg(long)]
+    pub strict: bool,
     /// Print JSON instead of text.
     #[arg(long)]
     pub json: bool,
@@ -30,14 +38,20 @@ pub struct InspectArgs {
 
 /// Runs `roundview inspect`.
 pub fn run(args: InspectArgs) -> anyhow::Result<()> {
-    let site = super::load_site(args.site.as_deref())?;
+    let chosen = inputs::chosen_site(args.site.as_deref())?;
     let method = MethodConfig::default();
-    let recordings = resolve_recordings(&args.input, args.recordings.as_deref())
-        .with_context(|| format!("failed to find recordings in {}", args.input.display()))?;
+    let recordings = inputs::find(&args.inputs, args.recordings.as_ref())?;
+    let options = ReadOptions {
+        strict: args.strict,
+        keep_spelling: false,
+    };
     let mut summaries = Vec::new();
     for files in &recordings {
-        let recording = super::read_at_site(files, &site)?;
-        let summary = summarize(&recording, &site, method.acceleration_threshold_mps2);
+        let reading = inputs::read(files, options)?;
+        let recording = &reading.recording;
+        let site = Site::for_location(recording.meta.location_id, chosen.as_ref());
+        let mut summary = summarize(recording, site.as_ref(), method.acceleration_threshold_mps2);
+        summary.warnings = reading.warnings.iter().map(ToString::to_string).collect();
         if !args.json {
             super::print(&summary.to_string())?;
             if args.overlaps {

@@ -8,6 +8,7 @@ mod demo;
 mod eval;
 mod export;
 mod info;
+mod inputs;
 mod inspect;
 mod replay;
 mod synth;
@@ -109,25 +110,6 @@ pub(crate) fn load_site(path: Option<&Path>) -> anyhow::Result<Site> {
         Some(path) => Site::load(path).context("failed to load the site file"),
         None => Ok(Site::neuweiler()),
     }
-}
-
-/// Reads a recording and checks that it was recorded at `site`'s location.
-pub(crate) fn read_at_site(
-    files: &crate::round::RecordingFiles,
-    site: &Site,
-) -> anyhow::Result<crate::round::Recording> {
-    let recording = crate::round::read_recording(files)
-        .with_context(|| format!("failed to read recording {:02}", files.recording_id))?;
-    if recording.meta.location_id != site.location_id {
-        anyhow::bail!(
-            "recording {:02} is at location {}, but the site {} is location {}: pass --site with a site file for it",
-            files.recording_id,
-            recording.meta.location_id,
-            site.name,
-            site.location_id
-        );
-    }
-    Ok(recording)
 }
 
 /// A progress bar on stderr, or none when progress is off.

@@ -10,17 +10,18 @@ use crate::bag::Bag;
 use crate::metrics::table;
 use crate::model::{Baseline, Predictor};
 use crate::replay::{ReplayOptions, ReplayReport, replay};
-use crate::site::Site;
 
 /// Arguments of `roundview replay`.
 #[derive(Debug, Args)]
 pub struct ReplayArgs {
-    /// An MCAP file written by `roundview convert`.
-    pub input: PathBuf,
+    /// MCAP files written by `roundview convert`, or folders of them (a shell glob works).
+    #[arg(required = true)]
+    pub inputs: Vec<PathBuf>,
     /// A model directory (default: the shipped 3D-A model).
     #[arg(long)]
     pub model: Option<PathBuf>,
-    /// The Rerun recording to write (the figures go beside it as .json).
+    /// The Rerun recording to write (the figures go beside it as .json); for several
+    /// recordings a folder, written as XX.rrd.
     #[arg(long, short)]
     pub output: PathBuf,
     /// First frame.
@@ -59,7 +60,51 @@ pub fn run(args: ReplayArgs, progress: bool) -> anyhow::Result<()> {
     let model = args.model.clone().unwrap_or_else(default_model);
     let predictor = Predictor::load(&model)
         .with_context(|| format!("failed to load the model {}", model.display()))?;
-    let bag = Bag::open(&args.input).context("failed to open the MCAP file")?;
+    let paths = super::triage::mcap_files(&args.inputs)?;
+    let several = paths.len() > 1 || args.output.extension().is_none_or(|e| e != "rrd");
+    let bags = paths
+        .iter()
+        .map(|p| Bag::open(p).with_context(|| format!("failed to open {}", p.display())))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let bags = if several {
+        std::fs::create_dir_all(&args.output).with_context(|| {
+            format!(
+                "failed to create the output folder {}",
+                args.output.display()
+            )
+        })?;
+        super::inputs::keep_at_location(
+            bags,
+            |bag| {
+                let meta = bag.recording_meta();
+                Ok((meta.recording_id, meta.location_id))
+            },
+            predictor.config.location_id,
+            "the model is for another location",
+            !progress,
+        )?
+    } else {
+        bags
+    };
+    for bag in &bags {
+        let output = match several {
+            true => args
+                .output
+                .join(format!("{:02}.rrd", bag.recording_meta().recording_id)),
+            false => args.output.clone(),
+        };
+        replay_one(&args, bag, &predictor, &output, progress)?;
+    }
+    Ok(())
+}
+
+fn replay_one(
+    args: &ReplayArgs,
+    bag: &Bag,
+    predictor: &Predictor,
+    output: &Path,
+    progress: bool,
+) -> anyhow::Result<()> {
     let rate = bag.recording_meta().frame_rate_hz;
     let to_frame = |s: f64| (s * rate).round().max(0.0) as u32;
     let first = args.from_frame.or(args.from_s.map(to_frame)).unwrap_or(0);
@@ -75,7 +120,7 @@ pub fn run(args: ReplayArgs, progress: bool) -> anyhow::Result<()> {
         baseline: args.baseline,
         ..ReplayOptions::default()
     };
-    run_replay(&bag, &predictor, &options, &args.output, progress)?;
+    run_replay(bag, predictor, &options, output, progress)?;
     Ok(())
 }
 
@@ -87,14 +132,18 @@ pub fn run_replay(
     output: &Path,
     progress: bool,
 ) -> anyhow::Result<ReplayReport> {
-    let site = match bag
-        .site_toml()
-        .context("failed to read the attached site file")?
-    {
-        Some(text) => Site::from_toml(&text, Path::new("site.toml (attached to the MCAP)"))
-            .context("the attached site file is invalid")?,
-        None => Site::neuweiler(),
-    };
+    let meta = bag.recording_meta();
+    if meta.location_id != predictor.config.location_id {
+        anyhow::bail!(
+            "{}: recording {:02} is at {}, but the model ({}) is for {}",
+            bag.path().display(),
+            meta.recording_id,
+            crate::round::location_label(meta.location_id),
+            predictor.config.variant.name(),
+            crate::round::location_label(predictor.config.location_id)
+        );
+    }
+    let site = super::inputs::site_of_bag(bag)?;
     let started = Instant::now();
     let bar = super::progress_bar(progress, "replaying");
     let mut report_progress = super::report_to(&bar);

@@ -5,12 +5,14 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Args;
 
+use super::inputs;
 use crate::dataset::{Split, compute_anchors, evenly, samples_of};
 use crate::metrics::{evaluate_model, table};
 use crate::model::{
     CHECKPOINT_STATE, COMMAND_FILE, EpochReport, KeepBy, METRICS_FILE, Phase, Predictor,
     PredictorConfig, TrainProgress, Variant, WEIGHTS_FILE, train,
 };
+use crate::round::RecordingIds;
 
 /// Arguments of `roundview train`.
 #[derive(Debug, Args)]
@@ -18,9 +20,13 @@ pub struct TrainArgs {
     /// A dataset folder (or one recording).
     #[arg(long)]
     pub data: PathBuf,
-    /// Only these recordings (comma-separated ids).
-    #[arg(long, value_delimiter = ',')]
-    pub recordings: Option<Vec<u32>>,
+    /// Only these recordings: ids and ranges, e.g. `2-23` or `0,1,5-9`.
+    #[arg(long)]
+    pub recordings: Option<RecordingIds>,
+    /// Train at this location: a folder run uses its recordings only and says which it
+    /// skipped (default: the site's location, Neuweiler's 0 for the embedded site).
+    #[arg(long)]
+    pub location: Option<u32>,
     /// The variant to train.
     #[arg(long, value_enum, default_value = "3d-a")]
     pub variant: Variant,
@@ -64,7 +70,7 @@ pub struct TrainArgs {
     /// Evaluate the trained model on at most this many test samples, evenly spaced (0: all).
     #[arg(long, default_value_t = 20000)]
     pub eval_samples: usize,
-    /// Site file (default: the embedded Neuweiler site).
+    /// Site file for the location (default: the embedded site of the location).
     #[arg(long)]
     pub site: Option<PathBuf>,
 }
@@ -118,7 +124,7 @@ impl TrainProgress for Bar {
 
 /// Runs `roundview train`.
 pub fn run(args: TrainArgs, progress: bool) -> anyhow::Result<()> {
-    let site = super::load_site(args.site.as_deref())?;
+    let (location, site) = inputs::location_and_site(args.location, args.site.as_deref())?;
     let mut config = match &args.config {
         Some(path) => {
             let text = std::fs::read_to_string(path)
@@ -151,13 +157,15 @@ pub fn run(args: TrainArgs, progress: bool) -> anyhow::Result<()> {
     if let Some(seed) = args.seed {
         config.training.seed = seed;
     }
-    let set = samples_of(
-        &args.data,
-        args.recordings.as_deref(),
-        &site,
-        &config.method,
-    )
-    .with_context(|| format!("failed to read samples from {}", args.data.display()))?;
+    config.location_id = location;
+    let recordings = inputs::at_location(
+        inputs::find(std::slice::from_ref(&args.data), args.recordings.as_ref())?,
+        location,
+        "a model learns the maneuvers of one site (--location chooses it)",
+        false,
+    )?;
+    let set = samples_of(&recordings, &site, &config.method)
+        .with_context(|| format!("failed to read samples from {}", args.data.display()))?;
     let (train_n, validation_n, test_n) = (
         set.indices(Split::Train).len(),
         set.indices(Split::Validation).len(),

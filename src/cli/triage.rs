@@ -11,7 +11,6 @@ use crate::bag::Bag;
 use crate::metrics::table;
 use crate::model::{Baseline, Predictor};
 use crate::round::AgentClass;
-use crate::site::Site;
 use crate::triage::{Filter, Input, ManeuverFilter, Metric, TriageOptions};
 
 /// Arguments of `roundview triage`.
@@ -75,7 +74,7 @@ fn parse_class(word: &str) -> Result<AgentClass, String> {
 }
 
 /// The MCAP files named by the arguments: files as given, folders by their `*.mcap` files.
-fn mcap_files(inputs: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
+pub(crate) fn mcap_files(inputs: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
     let mut out = Vec::new();
     for input in inputs {
         if input.is_dir() {
@@ -98,15 +97,51 @@ fn mcap_files(inputs: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
 
 pub(crate) fn open_input(path: &Path) -> anyhow::Result<Input> {
     let bag = Bag::open(path).with_context(|| format!("failed to open {}", path.display()))?;
-    let site = match bag
-        .site_toml()
-        .with_context(|| format!("{}: failed to read the attached site file", path.display()))?
-    {
-        Some(text) => Site::from_toml(&text, Path::new("site.toml (attached to the MCAP)"))
-            .with_context(|| format!("{}: the attached site file is invalid", path.display()))?,
-        None => Site::neuweiler(),
-    };
+    let site = super::inputs::site_of_bag(&bag)?;
     Ok(Input { bag, site })
+}
+
+/// The MCAP files of `paths` recorded at the models' location (one line on stderr names
+/// those used and skipped), each with its site.
+fn open_at_location(
+    paths: &[PathBuf],
+    models: &[(&Path, &Predictor)],
+    quiet: bool,
+) -> anyhow::Result<Vec<Input>> {
+    let (first, predictor) = models[0];
+    let location = predictor.config.location_id;
+    if let Some((dir, other)) = models
+        .iter()
+        .find(|(_, p)| p.config.location_id != location)
+    {
+        anyhow::bail!(
+            "the model {} is for {}, but {} is for {}",
+            dir.display(),
+            crate::round::location_label(other.config.location_id),
+            first.display(),
+            crate::round::location_label(location)
+        );
+    }
+    let bags = mcap_files(paths)?
+        .iter()
+        .map(|path| Bag::open(path).with_context(|| format!("failed to open {}", path.display())))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let bags = super::inputs::keep_at_location(
+        bags,
+        |bag| {
+            let meta = bag.recording_meta();
+            Ok((meta.recording_id, meta.location_id))
+        },
+        location,
+        "the model is for another location",
+        quiet,
+    )?;
+    bags.into_iter()
+        .map(|bag| {
+            let site = super::inputs::site_of_bag(&bag)?;
+            Ok(Input { bag, site })
+        })
+        .collect()
 }
 
 fn load(dir: &Path) -> anyhow::Result<Predictor> {
@@ -115,10 +150,6 @@ fn load(dir: &Path) -> anyhow::Result<Predictor> {
 
 /// Runs `roundview triage`.
 pub fn run(args: TriageArgs, progress: bool) -> anyhow::Result<()> {
-    let inputs = mcap_files(&args.inputs)?
-        .iter()
-        .map(|p| open_input(p))
-        .collect::<anyhow::Result<Vec<_>>>()?;
     if args.top == 0 {
         anyhow::bail!("--top must be at least 1");
     }
@@ -145,6 +176,11 @@ pub fn run(args: TriageArgs, progress: bool) -> anyhow::Result<()> {
         let bar = super::progress_bar(progress, "comparing");
         let mut report_progress = super::report_to(&bar);
         let (a, b) = (load(&models[0])?, load(&models[1])?);
+        let inputs = open_at_location(
+            &args.inputs,
+            &[(&models[0], &a), (&models[1], &b)],
+            !progress,
+        )?;
         let names = [
             format!("{} ({})", a.config.variant.name(), models[0].display()),
             format!("{} ({})", b.config.variant.name(), models[1].display()),
@@ -180,6 +216,7 @@ pub fn run(args: TriageArgs, progress: bool) -> anyhow::Result<()> {
         .clone()
         .unwrap_or_else(super::replay::default_model);
     let predictor = load(&model)?;
+    let inputs = open_at_location(&args.inputs, &[(&model, &predictor)], !progress)?;
     run_triage(&inputs, &predictor, &options, &args.output, progress, true)
 }
 

@@ -14,22 +14,20 @@ pub use samples::{
     SampleMeta, SampleSet, Split, samples, samples_labelled, split_of_tracks, wrap_angle,
 };
 
-use std::path::Path;
-
 use crate::config::MethodConfig;
-use crate::round::{RoundError, read_recording, resolve_recordings};
+use crate::round::{RecordingFiles, RoundError, read_recording};
 use crate::site::Site;
 
-/// The samples of every recording of a folder (or of one recording), for `site`.
+/// The samples of these recordings, labelled with `site`'s zones (the recordings must be at
+/// its location: the caller chooses them).
 pub fn samples_of(
-    path: &Path,
-    recording_ids: Option<&[u32]>,
+    recordings: &[RecordingFiles],
     site: &Site,
     config: &MethodConfig,
 ) -> Result<SampleSet, RoundError> {
     let mut set = SampleSet::default();
-    for files in resolve_recordings(path, recording_ids)? {
-        let recording = read_recording(&files)?;
+    for files in recordings {
+        let recording = read_recording(files)?;
         set.extend(samples(&recording, site, config));
     }
     Ok(set)

@@ -174,6 +174,11 @@ impl Default for TrainingConfig {
 pub struct PredictorConfig {
     /// The variant.
     pub variant: Variant,
+    /// The RounD location the model was trained at: its site's zones define the maneuvers,
+    /// so it predicts recordings of that location only. Models from before this field were
+    /// all trained at Neuweiler (0).
+    #[serde(default)]
+    pub location_id: u32,
     /// The method's sample conventions.
     #[serde(default)]
     pub method: MethodConfig,
@@ -190,6 +195,7 @@ impl PredictorConfig {
     pub fn new(variant: Variant) -> PredictorConfig {
         PredictorConfig {
             variant,
+            location_id: 0,
             method: MethodConfig::default(),
             model: ModelConfig::default(),
             training: TrainingConfig::default(),

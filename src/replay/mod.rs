@@ -269,7 +269,7 @@ pub fn replay(
 ) -> Result<ReplayReport, ReplayError> {
     let meta = bag.recording_meta().clone();
     let (first, last) = frame_range(bag, predictor, options)?;
-    let background = bag.background_png()?;
+    let background = bag.display_background_png()?.unwrap_or_default();
     crate::round::write_via_temporary(
         output,
         |tmp| {

@@ -139,6 +139,86 @@ impl DatasetFolder {
     }
 }
 
+/// A selection of recording ids as a user writes it: ids and inclusive ranges separated by
+/// commas (`2-23`, `0,1,5-9`), in ascending order without repeats.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RecordingIds(pub Vec<u32>);
+
+impl std::str::FromStr for RecordingIds {
+    type Err = String;
+
+    fn from_str(text: &str) -> Result<RecordingIds, String> {
+        let number = |part: &str| -> Result<u32, String> {
+            part.trim().parse().map_err(|_| {
+                format!("`{part}` is not a recording id (expected ids and ranges like 0,1,5-9)")
+            })
+        };
+        let mut ids = Vec::new();
+        for part in text.split(',').filter(|p| !p.trim().is_empty()) {
+            match part.split_once('-') {
+                Some((first, last)) => {
+                    let (first, last) = (number(first)?, number(last)?);
+                    if first > last {
+                        return Err(format!("the range `{part}` runs backwards"));
+                    }
+                    ids.extend(first..=last);
+                }
+                None => ids.push(number(part)?),
+            }
+        }
+        if ids.is_empty() {
+            return Err("no recording ids (expected ids and ranges like 0,1,5-9)".into());
+        }
+        ids.sort_unstable();
+        ids.dedup();
+        Ok(RecordingIds(ids))
+    }
+}
+
+/// The recordings that several paths name (files, folders, or what a shell glob expanded
+/// to), restricted to `recording_ids` when given, in the order of the paths and each
+/// folder's ids. A recording named twice is taken once; two different recordings with the
+/// same id are an error, since their outputs would have one name.
+pub fn resolve_all(
+    paths: &[PathBuf],
+    recording_ids: Option<&[u32]>,
+) -> Result<Vec<RecordingFiles>, RoundError> {
+    let mut all: Vec<RecordingFiles> = Vec::new();
+    for path in paths {
+        let found = if path.is_dir() {
+            resolve_recordings(path, recording_ids)?
+        } else {
+            resolve_recordings(path, None)?
+                .into_iter()
+                .filter(|f| recording_ids.is_none_or(|ids| ids.contains(&f.recording_id)))
+                .collect()
+        };
+        for files in found {
+            match all.iter().find(|f| f.recording_id == files.recording_id) {
+                Some(same) if same == &files => {}
+                Some(other) => {
+                    return Err(RoundError::Dataset {
+                        path: files.recording_meta.clone(),
+                        message: format!(
+                            "recording {:02} is also in {}: give one of them (outputs are named by recording id)",
+                            files.recording_id,
+                            other.recording_meta.display()
+                        ),
+                    });
+                }
+                None => all.push(files),
+            }
+        }
+    }
+    if all.is_empty() {
+        return Err(RoundError::Dataset {
+            path: paths.first().cloned().unwrap_or_default(),
+            message: "none of the recordings asked for is here".into(),
+        });
+    }
+    Ok(all)
+}
+
 /// The recordings a path names: one recording's file, or every recording of a folder
 /// (restricted to `recording_ids` when given).
 pub fn resolve_recordings(

@@ -29,6 +29,8 @@ pub enum Problem {
     Inconsistent,
     /// A value is out of its valid range (a negative id, a non-positive size or rate).
     OutOfRange,
+    /// A file of the recording is not there.
+    MissingFile,
 }
 
 impl Problem {
@@ -46,6 +48,7 @@ impl Problem {
             Problem::FrameGap => "frames out of sequence",
             Problem::Inconsistent => "inconsistent value",
             Problem::OutOfRange => "value out of range",
+            Problem::MissingFile => "missing file",
         }
     }
 }
@@ -55,7 +58,7 @@ impl Problem {
 pub struct FormatError {
     /// The file that holds the violation.
     pub path: PathBuf,
-    /// 1-based line number (the header is line 1).
+    /// 1-based line number (the header is line 1); 0 when the whole file is at fault.
     pub line: usize,
     /// 1-based column number and the column's name, when one column is at fault.
     pub column: Option<(usize, String)>,
@@ -69,7 +72,10 @@ pub struct FormatError {
 
 impl fmt::Display for FormatError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}: line {}", self.path.display(), self.line)?;
+        write!(f, "{}", self.path.display())?;
+        if self.line > 0 {
+            write!(f, ": line {}", self.line)?;
+        }
         if let Some((number, name)) = &self.column {
             write!(f, ", column {number} ({name})")?;
         }

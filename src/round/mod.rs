@@ -9,6 +9,7 @@ mod error;
 mod number;
 mod read;
 mod schema;
+mod spelling;
 mod table;
 mod write;
 
@@ -17,19 +18,40 @@ pub(crate) mod tests;
 
 use std::ops::Range;
 
-pub use dataset::{DatasetFolder, RecordingFiles, resolve_recordings};
+pub use dataset::{DatasetFolder, RecordingFiles, RecordingIds, resolve_all, resolve_recordings};
 pub use error::{FormatError, Problem, RoundError};
 pub use number::{write_fixed4, write_shortest};
-pub use read::read_recording;
-pub use read::{read_recording_meta_file, recording_meta_from_fields};
-pub use schema::{
-    AgentClass, Column, ColumnKind, RECORDING_META_COLUMNS, TRACKS_COLUMNS, TRACKS_META_COLUMNS,
-    header_line,
+pub use read::{
+    ReadOptions, Reading, read_recording, read_recording_meta_file, read_recording_with,
+    recording_meta_from_fields,
 };
+pub use schema::{
+    AgentClass, Column, ColumnKind, RECORDING_META_COLUMNS, ROUND_BACKGROUND_DOWNSCALE,
+    TRACKS_COLUMNS, TRACKS_FLOAT_COLUMNS, TRACKS_INT_COLUMNS, TRACKS_META_COLUMNS, header_line,
+};
+pub use spelling::{Cell, NumberStyle, Spelling, TracksSpelling};
 pub use write::{
     recording_meta_fields, recording_to_csv, temporary_path, write_atomically, write_recording,
     write_via_temporary,
 };
+
+/// The name of a RounD location (ROUND_FORMAT.md), for messages.
+pub fn location_name(location_id: u32) -> Option<&'static str> {
+    match location_id {
+        0 => Some("Neuweiler"),
+        1 => Some("Kackertstrasse"),
+        2 => Some("Thiergarten"),
+        _ => None,
+    }
+}
+
+/// A location as a user reads it: `location 1 (Kackertstrasse)`.
+pub fn location_label(location_id: u32) -> String {
+    match location_name(location_id) {
+        Some(name) => format!("location {location_id} ({name})"),
+        None => format!("location {location_id}"),
+    }
+}
 
 /// The one row of `XX_recordingMeta.csv`.
 #[derive(Debug, Clone, PartialEq)]
@@ -82,7 +104,9 @@ pub struct TrackMeta {
     pub initial_frame: u32,
     /// Last frame of the track.
     pub final_frame: u32,
-    /// finalFrame - initialFrame + 1.
+    /// The track's rows: finalFrame - initialFrame + 1 (a file whose numFrames says otherwise
+    /// is read with a warning and this corrected; its own text survives in the
+    /// [`Spelling`]).
     pub num_frames: u32,
     /// Width in m.
     pub width_m: f64,
@@ -196,13 +220,18 @@ pub struct Recording {
     pub tracks: Tracks,
     /// The rows of each track in `tracks`, index = track id.
     pub track_rows: Vec<Range<usize>>,
-    /// The background image, the PNG file's bytes as they are.
+    /// The background image, the PNG file's bytes as they are (empty when the recording
+    /// came without one).
     pub background_png: Vec<u8>,
+    /// How the CSV files were spelled where the values do not say (roundview's own spelling
+    /// unless the recording was read with [`ReadOptions::keep_spelling`]).
+    pub spelling: Spelling,
 }
 
 impl Recording {
-    /// Builds a recording from its parts and computes the per-track row ranges; the rows must
-    /// be grouped by track in id order (as [`read_recording`] guarantees).
+    /// Builds a recording from its parts, in roundview's own spelling, and computes the
+    /// per-track row ranges; the rows must be grouped by track in id order (as
+    /// [`read_recording`] guarantees).
     pub fn from_parts(
         meta: RecordingMeta,
         tracks_meta: Vec<TrackMeta>,
@@ -222,17 +251,13 @@ impl Recording {
             tracks,
             track_rows,
             background_png,
+            spelling: Spelling::default(),
         }
     }
 
     /// Number of tracks.
     pub fn num_tracks(&self) -> usize {
         self.tracks_meta.len()
-    }
-
-    /// The frame rate in Hz.
-    pub fn frame_rate_hz(&self) -> f64 {
-        self.meta.frame_rate_hz
     }
 
     /// The rows of every frame (index = frame, 0 ..= the last frame with a row), each in track

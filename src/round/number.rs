@@ -34,6 +34,76 @@ pub fn write_shortest(out: &mut Vec<u8>, value: f64) {
     out.extend_from_slice(format!("{value}").as_bytes());
 }
 
+/// Appends `value` with `decimals` decimals (4 goes through [`write_fixed4`], the writer of
+/// roundview's own files).
+pub fn write_fixed(out: &mut Vec<u8>, value: f64, decimals: u8) {
+    if decimals == 4 {
+        write_fixed4(out, value);
+    } else {
+        let decimals = usize::from(decimals);
+        out.extend_from_slice(format!("{value:.decimals$}").as_bytes());
+    }
+}
+
+/// Appends `value` as Python's `repr(float)` spells it (and so pandas' `to_csv`): the
+/// shortest digits that read back exactly, in positional notation with at least one decimal
+/// when the decimal exponent lies in -4..16, else as `d.ddde-05` / `de+16` (CPython's
+/// `float_repr_style` "short", `PyOS_double_to_string` with mode 'r').
+pub fn write_python_repr(out: &mut Vec<u8>, value: f64) {
+    if !value.is_finite() {
+        let text = if value.is_nan() {
+            "nan"
+        } else if value > 0.0 {
+            "inf"
+        } else {
+            "-inf"
+        };
+        out.extend_from_slice(text.as_bytes());
+        return;
+    }
+    // Rust's `{:e}` gives the same shortest digits: `-1.2345e-5`.
+    let scientific = format!("{value:e}");
+    let (mantissa, exponent) = scientific.split_once('e').unwrap_or((&scientific, "0"));
+    let exponent: i32 = exponent.parse().unwrap_or(0);
+    let (sign, mantissa) = match mantissa.strip_prefix('-') {
+        Some(rest) => ("-", rest),
+        None => ("", mantissa),
+    };
+    let digits: String = mantissa.chars().filter(char::is_ascii_digit).collect();
+    out.extend_from_slice(sign.as_bytes());
+    if (-4..16).contains(&exponent) {
+        let point = exponent + 1;
+        if point <= 0 {
+            out.extend_from_slice(b"0.");
+            out.extend(std::iter::repeat_n(b'0', (-point) as usize));
+            out.extend_from_slice(digits.as_bytes());
+        } else {
+            let point = point as usize;
+            let whole = &digits[..point.min(digits.len())];
+            out.extend_from_slice(whole.as_bytes());
+            out.extend(std::iter::repeat_n(
+                b'0',
+                point.saturating_sub(digits.len()),
+            ));
+            out.push(b'.');
+            match &digits.get(point..) {
+                Some(fraction) if !fraction.is_empty() => {
+                    out.extend_from_slice(fraction.as_bytes())
+                }
+                _ => out.push(b'0'),
+            }
+        }
+    } else {
+        out.extend_from_slice(&digits.as_bytes()[..1]);
+        if digits.len() > 1 {
+            out.push(b'.');
+            out.extend_from_slice(&digits.as_bytes()[1..]);
+        }
+        let exponent_sign = if exponent < 0 { '-' } else { '+' };
+        out.extend_from_slice(format!("e{exponent_sign}{:02}", exponent.abs()).as_bytes());
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -3,27 +3,135 @@
 use std::path::Path;
 
 use super::dataset::RecordingFiles;
-use super::error::{Problem, RoundError, format_error};
+use super::error::{FormatError, Problem, RoundError, format_error};
 use super::schema::{AgentClass, RECORDING_META_COLUMNS, TRACKS_COLUMNS, TRACKS_META_COLUMNS};
+use super::spelling::{Spelling, TracksSpelling, capture_tracks_spelling};
 use super::table::Table;
+use super::write::{canonical_recording_meta_csv, canonical_tracks_meta_csv, tracks_csv_spelled};
 use super::{Recording, RecordingMeta, TrackMeta, Tracks};
 
 /// Sizes in a track's rows may differ from its tracksMeta entry by rounding only.
 const SIZE_TOLERANCE_M: f64 = 1e-3;
 
-/// Reads and validates one recording.
+/// How a recording is read.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ReadOptions {
+    /// Refuse a recording whose derived meta fields (numTracks, numVehicles, numVRUs,
+    /// duration, numFrames) disagree with its tracks in a way no known convention explains;
+    /// without it that is a warning.
+    pub strict: bool,
+    /// Keep what the values alone do not say (number spellings, line endings: a
+    /// [`Spelling`]), so that writing the recording gives back the input byte for byte. The
+    /// reader checks that by writing the three files back in memory.
+    pub keep_spelling: bool,
+}
+
+/// A recording as read, and what the reader accepted but noticed.
+#[derive(Debug, Clone)]
+pub struct Reading {
+    /// The recording.
+    pub recording: Recording,
+    /// Disagreements between derived meta fields and the tracks, and a missing background
+    /// image, each at its place in the files.
+    pub warnings: Vec<FormatError>,
+}
+
+/// Reads and validates one recording (not strict, in roundview's own spelling; warnings are
+/// dropped: see [`read_recording_with`]).
 pub fn read_recording(files: &RecordingFiles) -> Result<Recording, RoundError> {
+    read_recording_with(files, ReadOptions::default()).map(|r| r.recording)
+}
+
+/// Reads and validates one recording with `options`.
+pub fn read_recording_with(
+    files: &RecordingFiles,
+    options: ReadOptions,
+) -> Result<Reading, RoundError> {
+    let mut warnings = Vec::new();
     let meta = read_recording_meta(&files.recording_meta)?;
-    let tracks_meta = read_tracks_meta(&files.tracks_meta, &meta)?;
+    let tracks_meta = read_tracks_meta(&files.tracks_meta, &meta, &mut warnings)?;
     let tracks = read_tracks(&files.tracks, &meta, &tracks_meta)?;
-    check_counts(&files.recording_meta, &meta, &tracks_meta)?;
-    let background_png = read_background(&files.background)?;
-    Ok(Recording::from_parts(
-        meta,
-        tracks_meta,
-        tracks,
-        background_png,
-    ))
+    check_counts(&files.recording_meta, &meta, &tracks_meta, &mut warnings);
+    if options.strict
+        && let Some(first) = warnings.first()
+    {
+        return Err(RoundError::Format(Box::new(first.clone())));
+    }
+    let background_png = match read_background(&files.background)? {
+        Some(bytes) => bytes,
+        None => {
+            warnings.push(FormatError {
+                path: files.background.clone(),
+                line: 0,
+                column: None,
+                problem: Problem::MissingFile,
+                expected: "the recording's background image".into(),
+                found: "no such file (read without it)".into(),
+            });
+            Vec::new()
+        }
+    };
+    let mut recording = Recording::from_parts(meta, tracks_meta, tracks, background_png);
+    if options.keep_spelling {
+        recording.spelling = capture_spelling(files, &recording)?;
+    }
+    Ok(Reading {
+        recording,
+        warnings: one_per_column(warnings),
+    })
+}
+
+/// The first warning of each kind in each column, saying how many rows share it.
+fn one_per_column(warnings: Vec<FormatError>) -> Vec<FormatError> {
+    let mut kept: Vec<(FormatError, usize)> = Vec::new();
+    for warning in warnings {
+        let same = |k: &(FormatError, usize)| {
+            k.0.path == warning.path
+                && k.0.column == warning.column
+                && k.0.problem == warning.problem
+        };
+        match kept.iter_mut().find(|k| same(k)) {
+            Some(k) => k.1 += 1,
+            None => kept.push((warning, 1)),
+        }
+    }
+    kept.into_iter()
+        .map(|(mut warning, n)| {
+            if n > 1 {
+                warning.found = format!("{} (and {} more rows like it)", warning.found, n - 1);
+            }
+            warning
+        })
+        .collect()
+}
+
+/// Writes the three files back in memory and keeps whatever differs from the input: the meta
+/// files as their text, the tracks file as number styles, cells and line endings (or as its
+/// text when those cannot reproduce it).
+fn capture_spelling(files: &RecordingFiles, recording: &Recording) -> Result<Spelling, RoundError> {
+    let read = |path: &Path| std::fs::read(path).map_err(|e| RoundError::io(path, e));
+    let differs = |input: Vec<u8>, written: Vec<u8>| (input != written).then_some(input);
+    let mut spelling = Spelling {
+        recording_meta: differs(
+            read(&files.recording_meta)?,
+            canonical_recording_meta_csv(recording),
+        ),
+        tracks_meta: differs(
+            read(&files.tracks_meta)?,
+            canonical_tracks_meta_csv(recording),
+        ),
+        tracks: TracksSpelling::default(),
+    };
+    let input = read(&files.tracks)?;
+    if tracks_csv_spelled(recording, &spelling.tracks) != input {
+        let t = &recording.tracks;
+        let recording_ids = vec![recording.meta.recording_id; t.len()];
+        let ints: [&[u32]; 4] = [&recording_ids, &t.track_id, &t.frame, &t.track_lifetime];
+        spelling.tracks = capture_tracks_spelling(&input, &ints, &t.float_columns(), |s| {
+            tracks_csv_spelled(recording, s)
+        });
+    }
+    Ok(spelling)
 }
 
 fn non_negative(table: &Table, name: &str, values: &[i64]) -> Result<Vec<u32>, RoundError> {
@@ -42,6 +150,19 @@ fn non_negative(table: &Table, name: &str, values: &[i64]) -> Result<Vec<u32>, R
             })
         })
         .collect()
+}
+
+fn non_negative_size(table: &Table, name: &str, values: &[f64]) -> Result<(), RoundError> {
+    match values.iter().position(|&v| v < 0.0) {
+        Some(row) => Err(table.error_at(
+            row,
+            name,
+            Problem::OutOfRange,
+            "a size of 0 m or more",
+            values[row].to_string(),
+        )),
+        None => Ok(()),
+    }
 }
 
 fn positive(table: &Table, name: &str, values: &[f64]) -> Result<(), RoundError> {
@@ -119,7 +240,11 @@ fn check_recording_id(table: &Table, ids: &[i64], meta: &RecordingMeta) -> Resul
     }
 }
 
-fn read_tracks_meta(path: &Path, meta: &RecordingMeta) -> Result<Vec<TrackMeta>, RoundError> {
+fn read_tracks_meta(
+    path: &Path,
+    meta: &RecordingMeta,
+    warnings: &mut Vec<FormatError>,
+) -> Result<Vec<TrackMeta>, RoundError> {
     let table = Table::read(path, &TRACKS_META_COLUMNS)?;
     check_recording_id(&table, &table.ints("recordingId"), meta)?;
     let track_id = non_negative(&table, "trackId", &table.ints("trackId"))?;
@@ -128,8 +253,9 @@ fn read_tracks_meta(path: &Path, meta: &RecordingMeta) -> Result<Vec<TrackMeta>,
     let num_frames = non_negative(&table, "numFrames", &table.ints("numFrames"))?;
     let width = table.floats("width");
     let length = table.floats("length");
-    positive(&table, "width", &width)?;
-    positive(&table, "length", &length)?;
+    // RounD's road users all have a size; inD's, uniD's and exiD's VRUs may be 0 by 0.
+    non_negative_size(&table, "width", &width)?;
+    non_negative_size(&table, "length", &length)?;
     let classes = table.texts("class");
     let last_frame = meta.last_frame();
     let mut tracks = Vec::with_capacity(table.len());
@@ -143,18 +269,29 @@ fn read_tracks_meta(path: &Path, meta: &RecordingMeta) -> Result<Vec<TrackMeta>,
                 track_id[row].to_string(),
             ));
         }
-        if last[row] < initial[row] || last[row] > last_frame {
+        if last[row] < initial[row] {
             return Err(table.error_at(
                 row,
                 "finalFrame",
                 Problem::OutOfRange,
-                format!("a frame in {} ..= {last_frame}", initial[row]),
+                format!("a frame from initialFrame {} on", initial[row]),
+                last[row].to_string(),
+            ));
+        }
+        // The recording's duration and a track's numFrames are derived from the frames: a
+        // disagreement is a warning (an error only when reading strictly).
+        if last[row] > last_frame {
+            warnings.push(table.problem_at(
+                row,
+                "finalFrame",
+                Problem::OutOfRange,
+                format!("a frame within the recording's duration (0 ..= {last_frame})"),
                 last[row].to_string(),
             ));
         }
         let expected_frames = last[row] - initial[row] + 1;
         if num_frames[row] != expected_frames {
-            return Err(table.error_at(
+            warnings.push(table.problem_at(
                 row,
                 "numFrames",
                 Problem::Inconsistent,
@@ -175,7 +312,7 @@ fn read_tracks_meta(path: &Path, meta: &RecordingMeta) -> Result<Vec<TrackMeta>,
             track_id: track_id[row],
             initial_frame: initial[row],
             final_frame: last[row],
-            num_frames: num_frames[row],
+            num_frames: expected_frames,
             width_m: width[row],
             length_m: length[row],
             class,
@@ -296,34 +433,57 @@ fn check_track_rows(
     Ok(())
 }
 
+/// The counts of recordingMeta against tracksMeta. Which count a motorcycle goes into is not
+/// settled (the levelX format notes disagree and files of both kinds exist): either is
+/// accepted silently. Any other disagreement is a warning.
 fn check_counts(
     path: &Path,
     meta: &RecordingMeta,
     tracks_meta: &[TrackMeta],
-) -> Result<(), RoundError> {
+    warnings: &mut Vec<FormatError>,
+) {
+    let tracks = tracks_meta.len() as u32;
     let vrus = tracks_meta.iter().filter(|t| t.class.is_vru()).count() as u32;
-    let vehicles = tracks_meta.len() as u32 - vrus;
-    for (column, name, stated, counted) in [
-        (8, "numTracks", meta.num_tracks, tracks_meta.len() as u32),
-        (9, "numVehicles", meta.num_vehicles, vehicles),
-        (10, "numVRUs", meta.num_vrus, vrus),
-    ] {
+    let motorcycles = tracks_meta
+        .iter()
+        .filter(|t| t.class == AgentClass::Motorcycle)
+        .count() as u32;
+    let motorcycles_as_vehicles = (tracks - vrus + motorcycles, vrus - motorcycles);
+    let stated = (meta.num_vehicles, meta.num_vrus);
+    let counts_agree = stated == (tracks - vrus, vrus) || stated == motorcycles_as_vehicles;
+    let mut check = |column: usize, name: &str, stated: u32, counted: u32, how: &str| {
         if stated != counted {
-            return Err(format_error(
-                path,
-                2,
-                Some((column, name)),
-                Problem::Inconsistent,
-                format!("{counted} (counted in the tracksMeta file)"),
-                stated.to_string(),
-            ));
+            warnings.push(FormatError {
+                path: path.to_path_buf(),
+                line: 2,
+                column: Some((column, name.to_string())),
+                problem: Problem::Inconsistent,
+                expected: format!("{counted} ({how})"),
+                found: stated.to_string(),
+            });
         }
+    };
+    check(
+        8,
+        "numTracks",
+        meta.num_tracks,
+        tracks,
+        "counted in the tracksMeta file",
+    );
+    if !counts_agree {
+        let how = "counted in the tracksMeta file, motorcycles among the VRUs or the vehicles";
+        check(9, "numVehicles", meta.num_vehicles, tracks - vrus, how);
+        check(10, "numVRUs", meta.num_vrus, vrus, how);
     }
-    Ok(())
 }
 
-fn read_background(path: &Path) -> Result<Vec<u8>, RoundError> {
-    let bytes = std::fs::read(path).map_err(|e| RoundError::io(path, e))?;
+/// The background image, or `None` when the file is not there.
+fn read_background(path: &Path) -> Result<Option<Vec<u8>>, RoundError> {
+    let bytes = match std::fs::read(path) {
+        Ok(bytes) => bytes,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(RoundError::io(path, e)),
+    };
     const PNG_SIGNATURE: &[u8] = b"\x89PNG\r\n\x1a\n";
     if !bytes.starts_with(PNG_SIGNATURE) {
         return Err(format_error(
@@ -335,7 +495,7 @@ fn read_background(path: &Path) -> Result<Vec<u8>, RoundError> {
             "a file without the PNG signature",
         ));
     }
-    Ok(bytes)
+    Ok(Some(bytes))
 }
 
 /// Parses the recordingMeta row from (column, text) pairs, as roundview stores it in MCAP

@@ -3,6 +3,14 @@
 
 use serde::{Deserialize, Serialize};
 
+/// The background images of the levelX datasets are the orthophoto downscaled by a factor,
+/// so one background pixel is `orthoPxToMeter * downscale` m. The factors per dataset, from
+/// the datasets' own visualiser (ika-rwth-aachen/drone-dataset-tools,
+/// `data/visualizer_params/visualizer_params.json`, `scale_down_factor`) and lxd-io
+/// (`lxd_io/background_image_scale_factors.json`, which agrees and adds versions): rounD 10
+/// (v1.0, v1.1), inD 12, exiD 6 (1, from exiD v2.1 on), uniD 2, highD 4.
+pub const ROUND_BACKGROUND_DOWNSCALE: f64 = 10.0;
+
 /// The type of a CSV column as RounD writes it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ColumnKind {
@@ -61,6 +69,11 @@ pub const TRACKS_META_COLUMNS: [Column; 8] = [
     col("length", Float),
     col("class", Text),
 ];
+
+/// Number of integer columns that open `XX_tracks.csv` (recordingId .. trackLifetime).
+pub const TRACKS_INT_COLUMNS: usize = 4;
+/// Number of float columns after them (xCenter .. latAcceleration).
+pub const TRACKS_FLOAT_COLUMNS: usize = 13;
 
 /// Columns of `XX_tracks.csv`, in order.
 pub const TRACKS_COLUMNS: [Column; 17] = [

@@ -8,7 +8,7 @@ use std::sync::Arc;
 
 use polars::prelude::{CsvReadOptions, DataFrame, DataType, Field, PlSmallStr, Schema, SerReader};
 
-use super::error::{Problem, RoundError, format_error};
+use super::error::{FormatError, Problem, RoundError, format_error};
 use super::schema::{Column, ColumnKind, header_line};
 
 /// A parsed CSV file whose header and field types have been checked.
@@ -133,14 +133,29 @@ impl Table {
         expected: impl Into<String>,
         found: impl Into<String>,
     ) -> RoundError {
-        format_error(
-            &self.path,
-            row + 2,
-            Some((self.column_number(name), name)),
+        RoundError::Format(Box::new(
+            self.problem_at(row, name, problem, expected, found),
+        ))
+    }
+
+    /// The place and kind of a problem at data row `row` (0-based) in column `name`, for an
+    /// error or a warning.
+    pub(crate) fn problem_at(
+        &self,
+        row: usize,
+        name: &str,
+        problem: Problem,
+        expected: impl Into<String>,
+        found: impl Into<String>,
+    ) -> FormatError {
+        FormatError {
+            path: self.path.clone(),
+            line: row + 2,
+            column: Some((self.column_number(name), name.to_string())),
             problem,
-            expected,
-            found,
-        )
+            expected: expected.into(),
+            found: found.into(),
+        }
     }
 }
 

@@ -262,10 +262,52 @@ fn rows_of_another_track_in_the_middle_are_a_gap() {
     assert_at(&e, Problem::FrameGap, 3, Some((2, "trackId")));
 }
 
+/// Edits one file of a fresh tiny recording and returns the reader's warnings (read not
+/// strictly) and its error when read strictly.
+fn warnings_after(
+    edit_file: fn(&RecordingFiles) -> &Path,
+    edit: impl Fn(String) -> String,
+) -> (Vec<FormatError>, FormatError) {
+    let dir = tempfile::tempdir().unwrap();
+    let files = write_tiny(dir.path());
+    let path = edit_file(&files).to_path_buf();
+    let text = std::fs::read_to_string(&path).unwrap();
+    std::fs::write(&path, edit(text)).unwrap();
+    let reading = read_recording_with(&files, ReadOptions::default()).unwrap();
+    let strict = ReadOptions {
+        strict: true,
+        ..ReadOptions::default()
+    };
+    let error = read_recording_with(&files, strict).unwrap_err();
+    let error = error.format_error().cloned().unwrap();
+    (reading.warnings, error)
+}
+
 #[test]
-fn num_frames_must_match_initial_and_final_frame() {
-    let e = error_after(tracks_meta, |t| edit_field(t, 2, 5, "4"));
-    assert_at(&e, Problem::Inconsistent, 2, Some((5, "numFrames")));
+fn num_frames_that_disagree_with_the_frames_are_a_warning_or_under_strict_an_error() {
+    let (warnings, strict) = warnings_after(tracks_meta, |t| edit_field(t, 2, 5, "4"));
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert_at(
+        &warnings[0],
+        Problem::Inconsistent,
+        2,
+        Some((5, "numFrames")),
+    );
+    assert_eq!(strict, warnings[0]);
+}
+
+#[test]
+fn a_track_past_the_duration_is_a_warning() {
+    // 0.04 s at 25 Hz: frames 0 ..= 1, but the tracks end at frames 2 and 4.
+    let (warnings, _) = warnings_after(recording_meta, |t| edit_field(t, 2, 7, "0.0400"));
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert_at(
+        &warnings[0],
+        Problem::OutOfRange,
+        2,
+        Some((4, "finalFrame")),
+    );
+    assert!(warnings[0].found.contains("1 more rows"), "{}", warnings[0]);
 }
 
 #[test]
@@ -275,9 +317,190 @@ fn sizes_must_match_tracks_meta() {
 }
 
 #[test]
-fn counts_in_recording_meta_must_match() {
-    let e = error_after(recording_meta, |t| edit_field(t, 2, 10, "0"));
-    assert_at(&e, Problem::Inconsistent, 2, Some((10, "numVRUs")));
+fn counts_in_recording_meta_that_no_convention_explains_are_a_warning() {
+    let (warnings, strict) = warnings_after(recording_meta, |t| edit_field(t, 2, 10, "0"));
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert_at(
+        &warnings[0],
+        Problem::Inconsistent,
+        2,
+        Some((10, "numVRUs")),
+    );
+    assert_eq!(strict, warnings[0]);
+}
+
+#[test]
+fn motorcycles_counted_as_vehicles_are_accepted_silently() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut recording = tiny_recording();
+    recording.tracks_meta[1].class = AgentClass::Motorcycle;
+    recording.tracks_meta[1].width_m = 0.6;
+    // RounD counts the motorcycle among the VRUs (1 + 1); another writer among the vehicles.
+    recording.meta.num_vehicles = 2;
+    recording.meta.num_vrus = 0;
+    let files = write_recording(&recording, dir.path()).unwrap();
+    let strict = ReadOptions {
+        strict: true,
+        keep_spelling: true,
+    };
+    let reading = read_recording_with(&files, strict).unwrap();
+    assert!(reading.warnings.is_empty(), "{:?}", reading.warnings);
+    assert_eq!(reading.recording.meta.num_vehicles, 2);
+}
+
+#[test]
+fn a_recording_without_its_background_is_read_with_a_warning() {
+    let dir = tempfile::tempdir().unwrap();
+    let files = write_tiny(dir.path());
+    std::fs::remove_file(&files.background).unwrap();
+    let reading = read_recording_with(&files, ReadOptions::default()).unwrap();
+    assert!(reading.recording.background_png.is_empty());
+    assert_eq!(reading.warnings.len(), 1);
+    assert_eq!(reading.warnings[0].problem, Problem::MissingFile);
+    assert!(
+        reading.warnings[0]
+            .to_string()
+            .contains("07_background.png")
+    );
+    let again = tempfile::tempdir().unwrap();
+    let written = write_recording(&reading.recording, again.path()).unwrap();
+    assert!(
+        !written.background.exists(),
+        "no background is made up on export"
+    );
+}
+
+/// Rewrites a tiny recording's files in another tool's spelling, reads them keeping the
+/// spelling, and checks that writing the recording back gives the input byte for byte.
+fn round_trip_in_spelling(spell: impl Fn(&str, String) -> String) -> Recording {
+    let dir = tempfile::tempdir().unwrap();
+    let files = write_tiny(dir.path());
+    for path in [&files.recording_meta, &files.tracks_meta, &files.tracks] {
+        let name = path.file_name().unwrap().to_str().unwrap().to_string();
+        let text = std::fs::read_to_string(path).unwrap();
+        std::fs::write(path, spell(&name, text)).unwrap();
+    }
+    let options = ReadOptions {
+        strict: false,
+        keep_spelling: true,
+    };
+    let reading = read_recording_with(&files, options).unwrap();
+    assert_eq!(reading.recording.tracks, tiny_recording().tracks);
+    let again = tempfile::tempdir().unwrap();
+    let written = write_recording(&reading.recording, again.path()).unwrap();
+    for (a, b) in [
+        (&files.recording_meta, &written.recording_meta),
+        (&files.tracks_meta, &written.tracks_meta),
+        (&files.tracks, &written.tracks),
+    ] {
+        assert_eq!(
+            String::from_utf8(std::fs::read(b).unwrap()).unwrap(),
+            String::from_utf8(std::fs::read(a).unwrap()).unwrap(),
+            "{}",
+            a.display()
+        );
+    }
+    reading.recording
+}
+
+/// Respells every float field of a CSV text with `respell(field)`.
+fn respell_floats(text: &str, respell: impl Fn(f64) -> String) -> String {
+    text.lines()
+        .enumerate()
+        .map(|(i, line)| {
+            if i == 0 {
+                return line.to_string();
+            }
+            line.split(',')
+                .map(|field| match field.contains('.') {
+                    true => respell(field.parse().unwrap()),
+                    false => field.to_string(),
+                })
+                .collect::<Vec<_>>()
+                .join(",")
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
+        + "\n"
+}
+
+#[test]
+fn trailing_zeros_in_the_meta_files_export_byte_for_byte() {
+    let recording = round_trip_in_spelling(|name, text| match name {
+        "07_recordingMeta.csv" => text.replace(",25,", ",25.0000,"),
+        _ => text,
+    });
+    assert_eq!(recording.meta.frame_rate_hz, 25.0);
+    assert!(recording.spelling.recording_meta.is_some());
+    assert!(recording.spelling.tracks.is_default());
+}
+
+#[test]
+fn pandas_spelling_crlf_and_exponents_export_byte_for_byte() {
+    // pandas' to_csv writes Python's repr: 70.1, 0.0, -0.0001, 1e-05.
+    let python = |v: f64| {
+        let mut out = Vec::new();
+        super::number::write_python_repr(&mut out, v);
+        String::from_utf8(out).unwrap()
+    };
+    let recording = round_trip_in_spelling(|name, text| {
+        let text = match name {
+            "07_tracks.csv" => respell_floats(&text, python).replace("12.5,", "1.25e+01,"),
+            _ => respell_floats(&text, python),
+        };
+        text.replace('\n', "\r\n")
+    });
+    let tracks = &recording.spelling.tracks;
+    assert!(tracks.crlf);
+    assert!(
+        tracks.verbatim.is_none(),
+        "reproduced from values, not kept as text"
+    );
+    assert_eq!(tracks.styles[0], NumberStyle::PythonRepr);
+    assert!(
+        !tracks.cells.is_empty(),
+        "the exponents are kept cell by cell"
+    );
+}
+
+#[test]
+fn six_decimals_without_a_final_line_break_export_byte_for_byte() {
+    let recording = round_trip_in_spelling(|name, text| match name {
+        "07_tracks.csv" => respell_floats(&text, |v| format!("{v:.6}"))
+            .trim_end()
+            .to_string(),
+        _ => text,
+    });
+    let tracks = &recording.spelling.tracks;
+    assert_eq!(tracks.styles, vec![NumberStyle::Fixed(6); 13]);
+    assert!(tracks.cells.is_empty() && !tracks.final_line_break);
+}
+
+#[test]
+fn what_no_spelling_reproduces_is_kept_verbatim() {
+    let recording = round_trip_in_spelling(|name, text| match name {
+        // Line endings mixed within the file: only the text itself reproduces it.
+        "07_tracks.csv" => text.replacen('\n', "\r\n", 2),
+        _ => text,
+    });
+    assert!(recording.spelling.tracks.verbatim.is_some());
+}
+
+#[test]
+fn roundviews_own_files_need_no_spelling() {
+    let recording = round_trip_in_spelling(|_, text| text);
+    assert!(recording.spelling.is_default());
+}
+
+#[test]
+fn recording_ids_read_as_ranges_and_lists() {
+    let ids = |text: &str| text.parse::<RecordingIds>().map(|r| r.0);
+    assert_eq!(ids("2-5").unwrap(), vec![2, 3, 4, 5]);
+    assert_eq!(ids("0,1,5-7,1").unwrap(), vec![0, 1, 5, 6, 7]);
+    assert_eq!(ids("3").unwrap(), vec![3]);
+    assert!(ids("5-2").unwrap_err().contains("backwards"));
+    assert!(ids("a").unwrap_err().contains("not a recording id"));
+    assert!(ids("").is_err());
 }
 
 #[test]

@@ -8,7 +8,10 @@ use std::path::{Path, PathBuf};
 use super::dataset::RecordingFiles;
 use super::error::RoundError;
 use super::number::{write_fixed4, write_shortest};
-use super::schema::{RECORDING_META_COLUMNS, TRACKS_COLUMNS, TRACKS_META_COLUMNS, header_line};
+use super::schema::{
+    RECORDING_META_COLUMNS, TRACKS_COLUMNS, TRACKS_INT_COLUMNS, TRACKS_META_COLUMNS, header_line,
+};
+use super::spelling::{NumberStyle, TracksSpelling, finish_lines};
 use super::{Recording, RecordingMeta};
 
 /// The three CSV files of a recording, as bytes: (recordingMeta, tracksMeta, tracks).
@@ -52,6 +55,14 @@ pub fn recording_meta_fields(m: &RecordingMeta) -> Vec<(&'static str, String)> {
 }
 
 fn recording_meta_csv(recording: &Recording) -> Vec<u8> {
+    match &recording.spelling.recording_meta {
+        Some(text) => text.clone(),
+        None => canonical_recording_meta_csv(recording),
+    }
+}
+
+/// The recordingMeta file in roundview's own spelling.
+pub(crate) fn canonical_recording_meta_csv(recording: &Recording) -> Vec<u8> {
     let fields = recording_meta_fields(&recording.meta);
     let mut out = header_line(&RECORDING_META_COLUMNS).into_bytes();
     out.push(b'\n');
@@ -62,6 +73,14 @@ fn recording_meta_csv(recording: &Recording) -> Vec<u8> {
 }
 
 fn tracks_meta_csv(recording: &Recording) -> Vec<u8> {
+    match &recording.spelling.tracks_meta {
+        Some(text) => text.clone(),
+        None => canonical_tracks_meta_csv(recording),
+    }
+}
+
+/// The tracksMeta file in roundview's own spelling.
+pub(crate) fn canonical_tracks_meta_csv(recording: &Recording) -> Vec<u8> {
     let mut out = header_line(&TRACKS_META_COLUMNS).into_bytes();
     out.push(b'\n');
     for t in &recording.tracks_meta {
@@ -84,10 +103,19 @@ fn tracks_meta_csv(recording: &Recording) -> Vec<u8> {
 const CSV_BLOCK_ROWS: usize = 8192;
 
 fn tracks_csv(recording: &Recording) -> Vec<u8> {
+    tracks_csv_spelled(recording, &recording.spelling.tracks)
+}
+
+/// The tracks file as `spelling` says it was spelled (its styles, cells and line endings).
+pub(crate) fn tracks_csv_spelled(recording: &Recording, spelling: &TracksSpelling) -> Vec<u8> {
     use rayon::prelude::*;
+    if let Some(text) = &spelling.verbatim {
+        return text.clone();
+    }
     let tracks = &recording.tracks;
     let floats = tracks.float_columns();
     let id = recording.meta.recording_id;
+    let cells = &spelling.cells;
     let starts: Vec<usize> = (0..tracks.len()).step_by(CSV_BLOCK_ROWS).collect();
     let blocks: Vec<Vec<u8>> = starts
         .par_iter()
@@ -95,19 +123,44 @@ fn tracks_csv(recording: &Recording) -> Vec<u8> {
             let end = (start + CSV_BLOCK_ROWS).min(tracks.len());
             let mut out = Vec::with_capacity((end - start) * 140);
             let mut integer = itoa::Buffer::new();
+            let mut next_cell = cells.partition_point(|c| c.row < start as u64);
+            // The cell kept as read at (row, column), if there is one; moves past it.
+            let mut kept = |row: usize, column: usize| -> Option<&str> {
+                let cell = cells.get(next_cell)?;
+                (cell.row == row as u64 && usize::from(cell.column) == column).then(|| {
+                    next_cell += 1;
+                    cell.text.as_str()
+                })
+            };
             for row in start..end {
-                out.extend_from_slice(integer.format(id).as_bytes());
-                for value in [
+                for (column, value) in [
+                    id,
                     tracks.track_id[row],
                     tracks.frame[row],
                     tracks.track_lifetime[row],
-                ] {
-                    out.push(b',');
-                    out.extend_from_slice(integer.format(value).as_bytes());
+                ]
+                .into_iter()
+                .enumerate()
+                {
+                    if column > 0 {
+                        out.push(b',');
+                    }
+                    match kept(row, column) {
+                        Some(text) => out.extend_from_slice(text.as_bytes()),
+                        None => out.extend_from_slice(integer.format(value).as_bytes()),
+                    }
                 }
-                for column in &floats {
+                for (c, column) in floats.iter().enumerate() {
                     out.push(b',');
-                    write_fixed4(&mut out, column[row]);
+                    match kept(row, TRACKS_INT_COLUMNS + c) {
+                        Some(text) => out.extend_from_slice(text.as_bytes()),
+                        None => spelling
+                            .styles
+                            .get(c)
+                            .copied()
+                            .unwrap_or(NumberStyle::Fixed(4))
+                            .write(&mut out, column[row]),
+                    }
                 }
                 out.push(b'\n');
             }
@@ -121,6 +174,10 @@ fn tracks_csv(recording: &Recording) -> Vec<u8> {
     for block in &blocks {
         out.extend_from_slice(block);
     }
+    if !spelling.crlf && spelling.final_line_break {
+        return out;
+    }
+    finish_lines(&mut out, spelling);
     out
 }
 
@@ -168,7 +225,8 @@ pub fn temporary_path(path: &Path) -> PathBuf {
 }
 
 /// Writes the recording's four files into `data_dir` (created if needed) as
-/// `XX_recordingMeta.csv`, `XX_tracksMeta.csv`, `XX_tracks.csv` and `XX_background.png`.
+/// `XX_recordingMeta.csv`, `XX_tracksMeta.csv`, `XX_tracks.csv` and `XX_background.png` (the
+/// last only when the recording has a background image), in the recording's spelling.
 pub fn write_recording(
     recording: &Recording,
     data_dir: &Path,
@@ -178,7 +236,9 @@ pub fn write_recording(
     let (recording_meta, tracks_meta, tracks) = recording_to_csv(recording);
     write_atomically(&files.tracks, &tracks)?;
     write_atomically(&files.tracks_meta, &tracks_meta)?;
-    write_atomically(&files.background, &recording.background_png)?;
+    if !recording.background_png.is_empty() {
+        write_atomically(&files.background, &recording.background_png)?;
+    }
     write_atomically(&files.recording_meta, &recording_meta)?;
     Ok(files)
 }

@@ -326,6 +326,23 @@ impl Site {
             .unwrap_or_else(|e| panic!("the embedded Neuweiler site is invalid: {e}"))
     }
 
+    /// The embedded site of a location, where roundview has one: Neuweiler (RounD's location
+    /// 0). RounD's Kackertstrasse (1) and Thiergarten (2) have none: their recordings are read,
+    /// converted and summarised without zones.
+    pub fn embedded(location_id: u32) -> Option<Site> {
+        let neuweiler = Site::neuweiler();
+        (neuweiler.location_id == location_id).then_some(neuweiler)
+    }
+
+    /// The site of `location_id`: `chosen` (a site file the user passed) when it is at that
+    /// location, else the embedded one, if any.
+    pub fn for_location(location_id: u32, chosen: Option<&Site>) -> Option<Site> {
+        match chosen {
+            Some(site) if site.location_id == location_id => Some(site.clone()),
+            _ => Site::embedded(location_id),
+        }
+    }
+
     /// Loads a site file.
     pub fn load(path: &Path) -> Result<Site, SiteError> {
         let text = std::fs::read_to_string(path).map_err(|source| SiteError::Io {

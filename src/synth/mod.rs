@@ -193,7 +193,7 @@ mod tests {
                     Err(e) => return Some(format!("seed {seed}: {e}")),
                 };
                 let overlaps = crate::summary::overlaps(&recording);
-                let ring_mps = crate::summary::summarize(&recording, &site, 0.2)
+                let ring_mps = crate::summary::summarize(&recording, Some(&site), 0.2)
                     .median_speed_mps
                     .ring;
                 let rows = recording.tracks.len();

@@ -89,8 +89,9 @@ pub(crate) fn write(
     }
     let background = first
         .bag
-        .background_png()
-        .map_err(crate::replay::ReplayError::from)?;
+        .display_background_png()
+        .map_err(crate::replay::ReplayError::from)?
+        .unwrap_or_default();
     crate::round::write_via_temporary(
         path,
         |tmp| {

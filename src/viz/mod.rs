@@ -97,18 +97,21 @@ pub fn set_frame(rec: &RecordingStream, frame: u32, frame_rate_hz: f64) {
     rec.set_duration_secs("time", f64::from(frame) / frame_rate_hz);
 }
 
-/// Logs the static site: the background at its metric scale, the zones coloured by location
-/// class (an annotation context names the classes) with their ids as labels.
+/// Logs the static site: the background at its metric scale (none when `background_png` is
+/// empty), the zones coloured by location class (an annotation context names the classes)
+/// with their ids as labels.
 pub fn log_site(rec: &RecordingStream, site: &Site, background_png: &[u8]) -> Result<(), VizError> {
     let scale = site.image.meters_per_px() as f32;
-    rec.log_static(
-        BACKGROUND,
-        &[
-            &Transform3D::from_scale([scale, scale, 1.0]) as &dyn rerun::AsComponents,
-            &EncodedImage::from_file_contents(background_png.to_vec()).with_draw_order(-10.0),
-        ],
-    )
-    .map_err(rerun_error)?;
+    if !background_png.is_empty() {
+        rec.log_static(
+            BACKGROUND,
+            &[
+                &Transform3D::from_scale([scale, scale, 1.0]) as &dyn rerun::AsComponents,
+                &EncodedImage::from_file_contents(background_png.to_vec()).with_draw_order(-10.0),
+            ],
+        )
+        .map_err(rerun_error)?;
+    }
     let rgba32 =
         |rgb: Rgb| rerun::datatypes::Rgba32::from_unmultiplied_rgba(rgb[0], rgb[1], rgb[2], 255);
     let classes: Vec<(u16, String, rerun::datatypes::Rgba32)> = (1..=8u8)

@@ -3,6 +3,7 @@
 
 mod bag;
 mod clients;
+mod dataset;
 mod inspect;
 mod model;
 mod replay;

@@ -1,0 +1,193 @@
+//! What the commands share about their input recordings: finding them in several paths with
+//! an id selection, reading them with the reader's warnings, the site of each location, and
+//! choosing the recordings of one location for the method's commands.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+
+use crate::bag::Bag;
+use crate::round::{
+    ReadOptions, Reading, RecordingFiles, RecordingIds, location_label, read_recording_meta_file,
+    read_recording_with, resolve_all,
+};
+use crate::site::Site;
+
+/// The recordings that `paths` name, restricted to `ids`.
+pub(crate) fn find(
+    paths: &[PathBuf],
+    ids: Option<&RecordingIds>,
+) -> anyhow::Result<Vec<RecordingFiles>> {
+    let shown: Vec<String> = paths.iter().map(|p| p.display().to_string()).collect();
+    resolve_all(paths, ids.map(|ids| ids.0.as_slice()))
+        .with_context(|| format!("failed to find recordings in {}", shown.join(", ")))
+}
+
+/// Reads one recording with `options`.
+pub(crate) fn read(files: &RecordingFiles, options: ReadOptions) -> anyhow::Result<Reading> {
+    let what = if options.strict { " (--strict)" } else { "" };
+    read_recording_with(files, options)
+        .with_context(|| format!("failed to read recording {:02}{what}", files.recording_id))
+}
+
+/// Ids as a user reads them: `00, 01, 02-23`.
+pub(crate) fn id_ranges(ids: &[u32]) -> String {
+    let mut ids = ids.to_vec();
+    ids.sort_unstable();
+    ids.dedup();
+    let mut parts = Vec::new();
+    let mut i = 0;
+    while i < ids.len() {
+        let mut j = i;
+        while j + 1 < ids.len() && ids[j + 1] == ids[j] + 1 {
+            j += 1;
+        }
+        parts.push(match j - i {
+            0 => format!("{:02}", ids[i]),
+            1 => format!("{:02}, {:02}", ids[i], ids[j]),
+            _ => format!("{:02}-{:02}", ids[i], ids[j]),
+        });
+        i = j + 1;
+    }
+    parts.join(", ")
+}
+
+/// The site of `location_id`: the site file the user passed when it is at that location,
+/// else the embedded one, else an error saying what to do.
+pub(crate) fn site_of_location(location_id: u32, chosen: Option<&Site>) -> anyhow::Result<Site> {
+    Site::for_location(location_id, chosen).ok_or_else(|| {
+        anyhow::anyhow!(
+            "roundview has no site for {} (its zones define the maneuvers): pass --site with a site file for it",
+            location_label(location_id)
+        )
+    })
+}
+
+/// The site of an MCAP recording: the site file attached at conversion, else the embedded
+/// site of its location, else an error (zones, labels and predictions need a site).
+pub(crate) fn site_of_bag(bag: &Bag) -> anyhow::Result<Site> {
+    let path = bag.path().display();
+    match bag
+        .site_toml()
+        .with_context(|| format!("{path}: failed to read the attached site file"))?
+    {
+        Some(text) => Site::from_toml(&text, Path::new("site.toml (attached to the MCAP)"))
+            .with_context(|| format!("{path}: the attached site file is invalid")),
+        None => site_of_location(bag.recording_meta().location_id, None)
+            .with_context(|| format!("{path}: the MCAP holds no zones")),
+    }
+}
+
+/// The location a method's command works at (`--location`, else the location of the site
+/// file passed, else Neuweiler's) and its site.
+pub(crate) fn location_and_site(
+    location: Option<u32>,
+    site_file: Option<&Path>,
+) -> anyhow::Result<(u32, Site)> {
+    let chosen = chosen_site(site_file)?;
+    let location = location
+        .or(chosen.as_ref().map(|s| s.location_id))
+        .unwrap_or(Site::neuweiler().location_id);
+    Ok((location, site_of_location(location, chosen.as_ref())?))
+}
+
+/// Loads the site file the user passed, if any.
+pub(crate) fn chosen_site(path: Option<&Path>) -> anyhow::Result<Option<Site>> {
+    path.map(|p| Site::load(p).context("failed to load the site file"))
+        .transpose()
+}
+
+/// The recordings of `files` at `location_id` (their recordingMeta is read to tell), and one
+/// line on stderr naming the recordings used and those skipped, with `why`.
+pub(crate) fn at_location(
+    files: Vec<RecordingFiles>,
+    location_id: u32,
+    why: &str,
+    quiet: bool,
+) -> anyhow::Result<Vec<RecordingFiles>> {
+    keep_at_location(
+        files,
+        |f| {
+            let meta = read_recording_meta_file(&f.recording_meta)
+                .with_context(|| format!("failed to read recording {:02}", f.recording_id))?;
+            Ok((f.recording_id, meta.location_id))
+        },
+        location_id,
+        why,
+        quiet,
+    )
+}
+
+/// The items at `location_id`, `of` telling an item's (recording id, location id), and one
+/// line on stderr (unless `quiet`) naming the recordings used and those skipped, with `why`.
+pub(crate) fn keep_at_location<T>(
+    items: Vec<T>,
+    of: impl Fn(&T) -> anyhow::Result<(u32, u32)>,
+    location_id: u32,
+    why: &str,
+    quiet: bool,
+) -> anyhow::Result<Vec<T>> {
+    let mut used = Vec::new();
+    let mut used_ids = Vec::new();
+    let mut skipped: Vec<(u32, u32)> = Vec::new();
+    for item in items {
+        let (id, location) = of(&item)?;
+        if location == location_id {
+            used.push(item);
+            used_ids.push(id);
+        } else {
+            skipped.push((id, location));
+        }
+    }
+    if used.is_empty() {
+        let found: Vec<String> = skipped
+            .iter()
+            .map(|(id, location)| format!("{id:02} at {}", location_label(*location)))
+            .collect();
+        anyhow::bail!(
+            "no recording at {} ({why}); found {}",
+            location_label(location_id),
+            found.join(", ")
+        );
+    }
+    if !quiet {
+        let mut line = format!(
+            "using recordings {} at {}",
+            id_ranges(&used_ids),
+            location_label(location_id)
+        );
+        if !skipped.is_empty() {
+            let mut locations: Vec<u32> = skipped.iter().map(|(_, l)| *l).collect();
+            locations.sort_unstable();
+            locations.dedup();
+            let parts: Vec<String> = locations
+                .iter()
+                .map(|&l| {
+                    let ids: Vec<u32> = skipped
+                        .iter()
+                        .filter(|(_, at)| *at == l)
+                        .map(|(id, _)| *id)
+                        .collect();
+                    format!("{} (at {})", id_ranges(&ids), location_label(l))
+                })
+                .collect();
+            line.push_str(&format!("; skipped {}: {why}", parts.join(", ")));
+        }
+        eprintln!("{line}");
+    }
+    Ok(used)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ids_read_as_ranges() {
+        assert_eq!(
+            id_ranges(&[0, 1, 2, 3, 5, 7, 8, 23]),
+            "00-03, 05, 07, 08, 23"
+        );
+        assert_eq!(id_ranges(&[2]), "02");
+    }
+}
