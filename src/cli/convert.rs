@@ -58,9 +58,28 @@ struct Converted {
     notes: Vec<String>,
 }
 
+/// The site of each location, loaded once for a folder.
+#[derive(Default)]
+struct Sites {
+    chosen: Option<Site>,
+    loaded: Mutex<Vec<(u32, Option<Site>)>>,
+}
+
+impl Sites {
+    fn of(&self, location_id: u32) -> Option<Site> {
+        let mut loaded = self.loaded.lock().ok()?;
+        if let Some((_, site)) = loaded.iter().find(|(l, _)| *l == location_id) {
+            return site.clone();
+        }
+        let site = Site::for_location(location_id, self.chosen.as_ref());
+        loaded.push((location_id, site.clone()));
+        site
+    }
+}
+
 fn convert_one(
     files: &RecordingFiles,
-    chosen: Option<&Site>,
+    sites: &Sites,
     output: &Path,
     strict: bool,
 ) -> anyhow::Result<Converted> {
@@ -71,7 +90,7 @@ fn convert_one(
     };
     let reading = inputs::read(files, options)?;
     let recording = &reading.recording;
-    let site = Site::for_location(recording.meta.location_id, chosen);
+    let site = sites.of(recording.meta.location_id);
     let mut notes: Vec<String> = reading
         .warnings
         .iter()
@@ -115,7 +134,14 @@ fn report(converted: &Converted) -> String {
 
 /// Runs `roundview convert`.
 pub fn run(args: ConvertArgs, progress: bool) -> anyhow::Result<()> {
-    let chosen = inputs::chosen_site(args.site.as_deref())?;
+    // Every recording allocates and frees tens of MB (the parsed table, the CSV written back
+    // for the round-trip check, the MCAP chunks); pages kept spare the kernel's zeroing of
+    // fresh ones (a fifth of a conversion's time without it).
+    crate::keep_freed_pages();
+    let sites = Sites {
+        chosen: inputs::chosen_site(args.site.as_deref())?,
+        ..Sites::default()
+    };
     let recordings = inputs::find(&args.inputs, args.recordings.as_ref())?;
     let several = recordings.len() > 1
         || args.inputs.iter().any(|p| p.is_dir()) && args.output.extension().is_none();
@@ -162,7 +188,7 @@ pub fn run(args: ConvertArgs, progress: bool) -> anyhow::Result<()> {
                         break;
                     };
                     let output = output_path(&args, files.recording_id, several);
-                    let result = convert_one(files, chosen.as_ref(), &output, args.strict);
+                    let result = convert_one(files, &sites, &output, args.strict);
                     if result.is_err() {
                         failed.store(true, Ordering::Relaxed);
                     }

@@ -7,7 +7,9 @@ use super::error::{FormatError, Problem, RoundError, format_error};
 use super::schema::{AgentClass, RECORDING_META_COLUMNS, TRACKS_COLUMNS, TRACKS_META_COLUMNS};
 use super::spelling::{Spelling, TracksSpelling, capture_tracks_spelling};
 use super::table::Table;
-use super::write::{canonical_recording_meta_csv, canonical_tracks_meta_csv, tracks_csv_spelled};
+use super::write::{
+    canonical_recording_meta_csv, canonical_tracks_meta_csv, tracks_csv_is, tracks_csv_spelled,
+};
 use super::{Recording, RecordingMeta, TrackMeta, Tracks};
 
 /// Sizes in a track's rows may differ from its tracksMeta entry by rounding only.
@@ -122,8 +124,12 @@ fn capture_spelling(files: &RecordingFiles, recording: &Recording) -> Result<Spe
         ),
         tracks: TracksSpelling::default(),
     };
-    let input = read(&files.tracks)?;
-    if tracks_csv_spelled(recording, &spelling.tracks) != input {
+    let file = std::fs::File::open(&files.tracks).map_err(|e| RoundError::io(&files.tracks, e))?;
+    // SAFETY: as in `Table::read`: the map is only read, and roundview never writes a file
+    // it is reading.
+    let input =
+        unsafe { memmap2::Mmap::map(&file) }.map_err(|e| RoundError::io(&files.tracks, e))?;
+    if !tracks_csv_is(recording, &input) {
         let t = &recording.tracks;
         let recording_ids = vec![recording.meta.recording_id; t.len()];
         let ints: [&[u32]; 4] = [&recording_ids, &t.track_id, &t.frame, &t.track_lifetime];

@@ -112,58 +112,13 @@ pub(crate) fn tracks_csv_spelled(recording: &Recording, spelling: &TracksSpellin
     if let Some(text) = &spelling.verbatim {
         return text.clone();
     }
-    let tracks = &recording.tracks;
-    let floats = tracks.float_columns();
-    let id = recording.meta.recording_id;
-    let cells = &spelling.cells;
-    let starts: Vec<usize> = (0..tracks.len()).step_by(CSV_BLOCK_ROWS).collect();
+    let rows = recording.tracks.len();
+    let starts: Vec<usize> = (0..rows).step_by(CSV_BLOCK_ROWS).collect();
     let blocks: Vec<Vec<u8>> = starts
         .par_iter()
         .map(|&start| {
-            let end = (start + CSV_BLOCK_ROWS).min(tracks.len());
-            let mut out = Vec::with_capacity((end - start) * 140);
-            let mut integer = itoa::Buffer::new();
-            let mut next_cell = cells.partition_point(|c| c.row < start as u64);
-            // The cell kept as read at (row, column), if there is one; moves past it.
-            let mut kept = |row: usize, column: usize| -> Option<&str> {
-                let cell = cells.get(next_cell)?;
-                (cell.row == row as u64 && usize::from(cell.column) == column).then(|| {
-                    next_cell += 1;
-                    cell.text.as_str()
-                })
-            };
-            for row in start..end {
-                for (column, value) in [
-                    id,
-                    tracks.track_id[row],
-                    tracks.frame[row],
-                    tracks.track_lifetime[row],
-                ]
-                .into_iter()
-                .enumerate()
-                {
-                    if column > 0 {
-                        out.push(b',');
-                    }
-                    match kept(row, column) {
-                        Some(text) => out.extend_from_slice(text.as_bytes()),
-                        None => out.extend_from_slice(integer.format(value).as_bytes()),
-                    }
-                }
-                for (c, column) in floats.iter().enumerate() {
-                    out.push(b',');
-                    match kept(row, TRACKS_INT_COLUMNS + c) {
-                        Some(text) => out.extend_from_slice(text.as_bytes()),
-                        None => spelling
-                            .styles
-                            .get(c)
-                            .copied()
-                            .unwrap_or(NumberStyle::Fixed(4))
-                            .write(&mut out, column[row]),
-                    }
-                }
-                out.push(b'\n');
-            }
+            let mut out = Vec::new();
+            tracks_block(recording, spelling, start, &mut out);
             out
         })
         .collect();
@@ -179,6 +134,94 @@ pub(crate) fn tracks_csv_spelled(recording: &Recording, spelling: &TracksSpellin
     }
     finish_lines(&mut out, spelling);
     out
+}
+
+/// Whether the tracks file in roundview's own spelling is exactly `input`: written and
+/// compared a few blocks at a time, so that no copy of the file is made (the check that a
+/// file needs no [`TracksSpelling`], on every conversion).
+pub(crate) fn tracks_csv_is(recording: &Recording, input: &[u8]) -> bool {
+    use rayon::prelude::*;
+    let spelling = TracksSpelling::default();
+    let header = header_line(&TRACKS_COLUMNS);
+    let Some(mut rest) = input
+        .strip_prefix(header.as_bytes())
+        .and_then(|r| r.strip_prefix(b"\n"))
+    else {
+        return false;
+    };
+    let rows = recording.tracks.len();
+    let group = 2 * rayon::current_num_threads().max(1);
+    let starts: Vec<usize> = (0..rows).step_by(CSV_BLOCK_ROWS).collect();
+    let mut buffers: Vec<Vec<u8>> = vec![Vec::new(); group];
+    for group_starts in starts.chunks(group) {
+        group_starts
+            .par_iter()
+            .zip(buffers.par_iter_mut())
+            .for_each(|(&start, out)| {
+                out.clear();
+                tracks_block(recording, &spelling, start, out);
+            });
+        for block in &buffers[..group_starts.len()] {
+            match rest.strip_prefix(block.as_slice()) {
+                Some(after) => rest = after,
+                None => return false,
+            }
+        }
+    }
+    rest.is_empty()
+}
+
+/// Appends the rows of the block that starts at row `start` (at most [`CSV_BLOCK_ROWS`]),
+/// spelled as `spelling` says.
+fn tracks_block(recording: &Recording, spelling: &TracksSpelling, start: usize, out: &mut Vec<u8>) {
+    let tracks = &recording.tracks;
+    let floats = tracks.float_columns();
+    let id = recording.meta.recording_id;
+    let cells = &spelling.cells;
+    let end = (start + CSV_BLOCK_ROWS).min(tracks.len());
+    out.reserve((end - start) * 140);
+    let mut integer = itoa::Buffer::new();
+    let mut next_cell = cells.partition_point(|c| c.row < start as u64);
+    // The cell kept as read at (row, column), if there is one; moves past it.
+    let mut kept = |row: usize, column: usize| -> Option<&str> {
+        let cell = cells.get(next_cell)?;
+        (cell.row == row as u64 && usize::from(cell.column) == column).then(|| {
+            next_cell += 1;
+            cell.text.as_str()
+        })
+    };
+    for row in start..end {
+        for (column, value) in [
+            id,
+            tracks.track_id[row],
+            tracks.frame[row],
+            tracks.track_lifetime[row],
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            if column > 0 {
+                out.push(b',');
+            }
+            match kept(row, column) {
+                Some(text) => out.extend_from_slice(text.as_bytes()),
+                None => out.extend_from_slice(integer.format(value).as_bytes()),
+            }
+        }
+        for (c, column) in floats.iter().enumerate() {
+            out.push(b',');
+            match kept(row, TRACKS_INT_COLUMNS + c) {
+                Some(text) => out.extend_from_slice(text.as_bytes()),
+                None => spelling
+                    .styles
+                    .get(c)
+                    .copied()
+                    .unwrap_or(NumberStyle::Fixed(4))
+                    .write(out, column[row]),
+            }
+        }
+        out.push(b'\n');
+    }
 }
 
 /// Writes `bytes` to `path` through a temporary file in the same folder, so that `path` is
