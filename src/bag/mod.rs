@@ -7,6 +7,8 @@
 //! Chunks are zstd-compressed and indexed; log time = publish time = frame / frameRate from
 //! the recording's start; the same input always gives the same bytes.
 
+mod family;
+mod file;
 mod read;
 mod scene;
 mod write;
@@ -15,6 +17,7 @@ pub mod proto;
 
 use std::path::PathBuf;
 
+pub use family::{FamilyInfo, export_family, family_info, is_family, write_family_mcap};
 pub use read::{Bag, BagInfo, ChannelInfo, FrameStream};
 pub use scene::{SITE_FRAME, UTM_FRAME};
 pub use write::{ConvertStats, write_mcap};
@@ -34,6 +37,14 @@ pub const TF_TOPIC: &str = "/tf";
 /// How the input files were spelled, once at time 0 (`roundview.Spelling`), only in files
 /// whose input was not in roundview's own spelling.
 pub const SPELLING_TOPIC: &str = "/round/spelling";
+/// A levelX recording's rows as written, per frame (`roundview.LevelxRows`).
+pub const LEVELX_ROWS_TOPIC: &str = "/levelx/tracks";
+/// A levelX recording's meta files and tracks header as written, once at time 0
+/// (`roundview.LevelxFiles`).
+pub const LEVELX_FILES_TOPIC: &str = "/levelx/files";
+/// Name of the metadata record with a levelX recordingMeta row (keys = its column names,
+/// values as written).
+pub const LEVELX_META_RECORD: &str = "levelx.recording_meta";
 /// Name of the metadata record with the recordingMeta row (keys = RounD's column names).
 pub const RECORDING_META_RECORD: &str = "round.recording_meta";
 /// Name of the metadata record that says what wrote the file.
@@ -84,6 +95,49 @@ impl BagError {
             path: path.to_path_buf(),
             message: message.into(),
         }
+    }
+}
+
+/// The writer options of every MCAP roundview writes: zstd (level 1) chunks of 4 MB with
+/// message indexes, the empty profile, the library named.
+pub(crate) fn write_options() -> mcap::WriteOptions {
+    mcap::WriteOptions::new()
+        .compression(Some(mcap::Compression::Zstd))
+        .compression_level(1)
+        .compression_threads(0)
+        .chunk_size(Some(4 * 1024 * 1024))
+        .profile("")
+        .library(format!("roundview {}", env!("CARGO_PKG_VERSION")))
+}
+
+/// Writes messages in order, numbering them: log time = publish time.
+#[derive(Debug, Default)]
+pub(crate) struct Sequencer {
+    sequence: u32,
+    /// Messages written so far.
+    pub(crate) messages: u64,
+}
+
+impl Sequencer {
+    /// Writes one message on a channel the writer knows.
+    pub(crate) fn put<W: std::io::Write + std::io::Seek>(
+        &mut self,
+        writer: &mut mcap::Writer<W>,
+        channel_id: u16,
+        nanos: u64,
+        data: &[u8],
+    ) -> Result<(), mcap::McapError> {
+        self.sequence += 1;
+        self.messages += 1;
+        writer.write_to_known_channel(
+            &mcap::records::MessageHeader {
+                channel_id,
+                sequence: self.sequence,
+                log_time: nanos,
+                publish_time: nanos,
+            },
+            data,
+        )
     }
 }
 

@@ -368,3 +368,79 @@ impl Spelling {
         })
     }
 }
+
+/// Schema name of [`LevelxRows`].
+pub const LEVELX_ROWS_SCHEMA: &str = "roundview.LevelxRows";
+/// Schema name of [`LevelxFiles`].
+pub const LEVELX_FILES_SCHEMA: &str = "roundview.LevelxFiles";
+
+/// The rows of a levelX tracks file at one frame, each as written (every column, in its own
+/// spelling, with its line break), with its place in the file.
+#[derive(Clone, PartialEq, Message)]
+pub struct LevelxRows {
+    /// frame.
+    #[prost(uint32, tag = "1")]
+    pub frame: u32,
+    /// Data row (0-based) of each line in the tracks file.
+    #[prost(uint64, repeated, tag = "2")]
+    pub row: Vec<u64>,
+    /// Each row as written, with its line break.
+    #[prost(bytes = "vec", repeated, tag = "3")]
+    pub line: Vec<Vec<u8>>,
+}
+
+/// What a levelX recording's files hold besides the tracks' rows, as written.
+#[derive(Clone, PartialEq, Message)]
+pub struct LevelxFiles {
+    /// The dataset (`highD`, `inD`, `exiD`, `uniD`).
+    #[prost(string, tag = "1")]
+    pub dataset: String,
+    /// The recording id.
+    #[prost(uint32, tag = "2")]
+    pub recording_id: u32,
+    /// `XX_recordingMeta.csv` as written.
+    #[prost(bytes = "vec", tag = "3")]
+    pub recording_meta: Vec<u8>,
+    /// `XX_tracksMeta.csv` as written.
+    #[prost(bytes = "vec", tag = "4")]
+    pub tracks_meta: Vec<u8>,
+    /// The header line of `XX_tracks.csv`, with its line break.
+    #[prost(bytes = "vec", tag = "5")]
+    pub tracks_header: Vec<u8>,
+    /// Data rows of `XX_tracks.csv`.
+    #[prost(uint64, tag = "6")]
+    pub rows: u64,
+    /// The background image's file name (its attachment's), empty when there is none.
+    #[prost(string, tag = "7")]
+    pub background_name: String,
+}
+
+/// The `FileDescriptorSet` of [`LevelxRows`].
+pub fn levelx_rows_descriptor() -> Vec<u8> {
+    descriptor_set(DescriptorProto {
+        name: Some("LevelxRows".into()),
+        field: vec![
+            field("frame", 1, Type::Uint32, false),
+            field("row", 2, Type::Uint64, true),
+            field("line", 3, Type::Bytes, true),
+        ],
+        ..Default::default()
+    })
+}
+
+/// The `FileDescriptorSet` of [`LevelxFiles`].
+pub fn levelx_files_descriptor() -> Vec<u8> {
+    descriptor_set(DescriptorProto {
+        name: Some("LevelxFiles".into()),
+        field: vec![
+            field("dataset", 1, Type::String, false),
+            field("recording_id", 2, Type::Uint32, false),
+            field("recording_meta", 3, Type::Bytes, false),
+            field("tracks_meta", 4, Type::Bytes, false),
+            field("tracks_header", 5, Type::Bytes, false),
+            field("rows", 6, Type::Uint64, false),
+            field("background_name", 7, Type::String, false),
+        ],
+        ..Default::default()
+    })
+}

@@ -3,26 +3,20 @@
 //! index, and the whole recording back for export.
 
 use std::collections::{BTreeMap, VecDeque};
-use std::fs::File;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-use mcap::Summary;
 use prost::Message;
 
+use super::file::McapFile;
 use super::proto::{self, TrackFrame, TracksMeta};
 use super::{BagError, frame_nanos};
 use crate::round::{
     AgentClass, Recording, RecordingMeta, Spelling, TrackMeta, Tracks, recording_meta_from_fields,
 };
 
-/// The largest chunk (uncompressed) roundview reads; its writer's chunks are a few MB.
-const MAX_CHUNK_BYTES: u64 = 1 << 30;
-
 /// An open roundview MCAP file.
 pub struct Bag {
-    path: PathBuf,
-    data: memmap2::Mmap,
-    summary: Summary,
+    file: McapFile,
     tracks_channel: u16,
     tracks_meta_channel: u16,
     spelling_channel: Option<u16>,
@@ -66,67 +60,37 @@ pub struct BagInfo {
 }
 
 impl Bag {
-    /// Opens and checks a file written by `roundview convert`.
+    /// Opens and checks a file written by `roundview convert` from a rounD recording.
     pub fn open(path: &Path) -> Result<Bag, BagError> {
-        let io_error = |source| BagError::Io {
-            path: path.to_path_buf(),
-            source,
-        };
-        let file = File::open(path).map_err(io_error)?;
-        // SAFETY: the map is read-only and roundview never writes a file while reading it;
-        // a file truncated by another process can at worst fail a read, which the MCAP
-        // library reports as an error.
-        let data = unsafe { memmap2::Mmap::map(&file) }.map_err(io_error)?;
-        let fail = |source| BagError::Mcap {
-            path: path.to_path_buf(),
-            source,
-        };
-        mcap::read::footer(&data).map_err(fail)?;
-        let summary = Summary::read(&data).map_err(fail)?.ok_or_else(|| {
-            BagError::content(
-                path,
-                "the MCAP file has no summary section (was it written completely?)",
-            )
-        })?;
+        let file = McapFile::open(path)?;
         let channel = |topic: &str| -> Result<u16, BagError> {
-            summary
-                .channels
-                .values()
-                .find(|c| c.topic == topic)
-                .map(|c| c.id)
-                .ok_or_else(|| {
-                    BagError::content(
-                        path,
-                        format!(
-                            "no channel {topic}: not a recording written by `roundview convert`"
-                        ),
-                    )
-                })
+            file.channel(topic).ok_or_else(|| {
+                let why = match file.channel(super::LEVELX_ROWS_TOPIC) {
+                    Some(_) => "a recording of another levelX dataset (export and info read it; the method's commands are for rounD)",
+                    None => "not a recording written by `roundview convert`",
+                };
+                BagError::content(path, format!("no channel {topic}: {why}"))
+            })
         };
         let tracks_channel = channel(super::TRACKS_TOPIC)?;
         let tracks_meta_channel = channel(super::TRACKS_META_TOPIC)?;
         let spelling_channel = channel(super::SPELLING_TOPIC).ok();
-        let index = summary
-            .metadata_indexes
-            .iter()
-            .find(|m| m.name == super::RECORDING_META_RECORD)
+        let fields = file
+            .metadata(super::RECORDING_META_RECORD)?
             .ok_or_else(|| {
                 BagError::content(
                     path,
                     format!("no metadata record {}", super::RECORDING_META_RECORD),
                 )
             })?;
-        let record = mcap::read::metadata(&data, index).map_err(fail)?;
-        let meta = recording_meta_from_fields(&record.metadata).map_err(|e| {
+        let meta = recording_meta_from_fields(&fields).map_err(|e| {
             BagError::content(
                 path,
                 format!("metadata {}: {e}", super::RECORDING_META_RECORD),
             )
         })?;
         Ok(Bag {
-            path: path.to_path_buf(),
-            data,
-            summary,
+            file,
             tracks_channel,
             tracks_meta_channel,
             spelling_channel,
@@ -136,107 +100,12 @@ impl Bag {
 
     /// The file's path.
     pub fn path(&self) -> &Path {
-        &self.path
+        &self.file.path
     }
 
     /// The recordingMeta row.
     pub fn recording_meta(&self) -> &RecordingMeta {
         &self.meta
-    }
-
-    fn fail(&self) -> impl Fn(mcap::McapError) -> BagError + '_ {
-        move |source| BagError::Mcap {
-            path: self.path.clone(),
-            source,
-        }
-    }
-
-    /// The (log time, payload) of the messages of one channel in one chunk, in the chunk's
-    /// order.
-    ///
-    /// The chunk is decompressed whole into a buffer of the size its index and its header
-    /// agree on, its CRC checked, and only then its records parsed, each bounded by that
-    /// buffer: a damaged file is an error, never an unbounded allocation.
-    fn chunk_messages(
-        &self,
-        index: &mcap::records::ChunkIndex,
-        channel: u16,
-    ) -> Result<Vec<(u64, Vec<u8>)>, BagError> {
-        let damaged = |what: String| {
-            BagError::content(
-                &self.path,
-                format!(
-                    "chunk at byte {}: {what} (the file is damaged)",
-                    index.chunk_start_offset
-                ),
-            )
-        };
-        let start = usize::try_from(index.chunk_start_offset).unwrap_or(usize::MAX);
-        let end = start.saturating_add(usize::try_from(index.chunk_length).unwrap_or(usize::MAX));
-        // The chunk record: opcode (1 byte), record length (8 bytes), then its body.
-        let body = self
-            .data
-            .get(start.saturating_add(9)..end)
-            .filter(|_| self.data.get(start) == Some(&mcap::records::op::CHUNK))
-            .ok_or_else(|| {
-                damaged("the chunk index points outside the file or not at a chunk".into())
-            })?;
-        let (header, compressed) =
-            match mcap::parse_record(mcap::records::op::CHUNK, body).map_err(self.fail())? {
-                mcap::records::Record::Chunk { header, data } => (header, data),
-                _ => return Err(damaged("not a chunk record".into())),
-            };
-        if header.uncompressed_size != index.uncompressed_size
-            || header.uncompressed_size > MAX_CHUNK_BYTES
-        {
-            return Err(damaged(format!(
-                "its header claims {} bytes uncompressed, its index {} (at most {} expected)",
-                header.uncompressed_size, index.uncompressed_size, MAX_CHUNK_BYTES
-            )));
-        }
-        let size = header.uncompressed_size as usize;
-        let records = match header.compression.as_str() {
-            "zstd" => zstd::bulk::decompress(&compressed, size)
-                .map_err(|e| damaged(format!("zstd: {e}")))?,
-            "" => compressed.into_owned(),
-            other => return Err(damaged(format!("unsupported compression `{other}`"))),
-        };
-        if records.len() != size {
-            return Err(damaged(format!(
-                "{} bytes uncompressed, its header says {size}",
-                records.len()
-            )));
-        }
-        if header.uncompressed_crc != 0 && crc32fast::hash(&records) != header.uncompressed_crc {
-            return Err(damaged("CRC mismatch".into()));
-        }
-        let mut out = Vec::new();
-        for record in mcap::read::LinearReader::sans_magic(&records) {
-            if let mcap::records::Record::Message { header, data } = record.map_err(self.fail())?
-                && header.channel_id == channel
-            {
-                out.push((header.log_time, data.into_owned()));
-            }
-        }
-        Ok(out)
-    }
-
-    /// The messages of one channel within a time range, decoded chunk by chunk.
-    fn messages_in(
-        &self,
-        channel: u16,
-        from_ns: u64,
-        to_ns: u64,
-    ) -> Result<Vec<(u64, Vec<u8>)>, BagError> {
-        let mut out = Vec::new();
-        for index in self.chunks_in(from_ns, to_ns) {
-            for (log_time, data) in self.chunk_messages(index, channel)? {
-                if (from_ns..=to_ns).contains(&log_time) {
-                    out.push((log_time, data));
-                }
-            }
-        }
-        Ok(out)
     }
 
     /// The track frames of one chunk within a time range, in the chunk's order.
@@ -247,36 +116,30 @@ impl Bag {
         to_ns: u64,
     ) -> Result<Vec<TrackFrame>, BagError> {
         let mut frames = Vec::new();
-        for (log_time, data) in self.chunk_messages(index, self.tracks_channel)? {
+        for (log_time, data) in self.file.chunk_messages(index, self.tracks_channel)? {
             if (from_ns..=to_ns).contains(&log_time) {
-                frames.push(decode_frame(&self.path, &data)?);
+                frames.push(decode_frame(&self.file.path, &data)?);
             }
         }
         Ok(frames)
     }
 
-    fn chunks_in(&self, from_ns: u64, to_ns: u64) -> Vec<&mcap::records::ChunkIndex> {
-        let mut chunks: Vec<_> = self
-            .summary
-            .chunk_indexes
-            .iter()
-            .filter(|c| c.message_end_time >= from_ns && c.message_start_time <= to_ns)
-            .collect();
-        chunks.sort_by_key(|c| (c.message_start_time, c.chunk_start_offset));
-        chunks
-    }
-
     /// The tracksMeta rows.
     pub fn tracks_meta(&self) -> Result<Vec<TrackMeta>, BagError> {
-        let messages = self.messages_in(self.tracks_meta_channel, 0, u64::MAX)?;
+        let messages = self
+            .file
+            .messages_in(self.tracks_meta_channel, 0, u64::MAX)?;
         let Some((_, data)) = messages.first() else {
             return Err(BagError::content(
-                &self.path,
+                &self.file.path,
                 format!("no message on {}", super::TRACKS_META_TOPIC),
             ));
         };
         let m = TracksMeta::decode(data.as_slice()).map_err(|e| {
-            BagError::content(&self.path, format!("{}: {e}", super::TRACKS_META_TOPIC))
+            BagError::content(
+                &self.file.path,
+                format!("{}: {e}", super::TRACKS_META_TOPIC),
+            )
         })?;
         let n = m.track_id.len();
         let lengths = [
@@ -289,7 +152,7 @@ impl Bag {
         ];
         if lengths.iter().any(|&l| l != n) {
             return Err(BagError::content(
-                &self.path,
+                &self.file.path,
                 format!("{}: columns of different lengths", super::TRACKS_META_TOPIC),
             ));
         }
@@ -297,7 +160,7 @@ impl Bag {
             .map(|i| {
                 let class = AgentClass::parse(&m.class[i]).ok_or_else(|| {
                     BagError::content(
-                        &self.path,
+                        &self.file.path,
                         format!(
                             "{}: track {}: unknown class `{}`",
                             super::TRACKS_META_TOPIC,
@@ -323,10 +186,17 @@ impl Bag {
         &self,
         wanted: impl Fn(&mcap::records::AttachmentIndex) -> bool,
     ) -> Result<Option<Vec<u8>>, BagError> {
-        let Some(index) = self.summary.attachment_indexes.iter().find(|a| wanted(a)) else {
+        let Some(index) = self
+            .file
+            .summary
+            .attachment_indexes
+            .iter()
+            .find(|a| wanted(a))
+        else {
             return Ok(None);
         };
-        let attachment = mcap::read::attachment(&self.data, index).map_err(self.fail())?;
+        let attachment =
+            mcap::read::attachment(&self.file.data, index).map_err(self.file.fail())?;
         Ok(Some(attachment.data.into_owned()))
     }
 
@@ -360,12 +230,13 @@ impl Bag {
         let Some(channel) = self.spelling_channel else {
             return Ok(Spelling::default());
         };
-        let messages = self.messages_in(channel, 0, u64::MAX)?;
+        let messages = self.file.messages_in(channel, 0, u64::MAX)?;
         let Some((_, data)) = messages.first() else {
             return Ok(Spelling::default());
         };
-        let bad =
-            |e: String| BagError::content(&self.path, format!("{}: {e}", super::SPELLING_TOPIC));
+        let bad = |e: String| {
+            BagError::content(&self.file.path, format!("{}: {e}", super::SPELLING_TOPIC))
+        };
         proto::Spelling::decode(data.as_slice())
             .map_err(|e| bad(e.to_string()))?
             .to_spelling()
@@ -381,7 +252,7 @@ impl Bag {
         };
         FrameStream {
             bag: self,
-            chunks: self.chunks_in(from_ns, to_ns).into(),
+            chunks: self.file.chunks_in(from_ns, to_ns).into(),
             from_ns,
             to_ns,
             pending: VecDeque::new(),
@@ -394,54 +265,36 @@ impl Bag {
         let tracks_meta = self.tracks_meta()?;
         // Chunks decompress and decode independently: one task per chunk.
         let per_chunk: Vec<Vec<TrackFrame>> = self
+            .file
             .chunks_in(0, u64::MAX)
             .par_iter()
             .map(|index| self.frames_of_chunk(index, 0, u64::MAX))
             .collect::<Result<_, _>>()?;
         let mut frames: Vec<TrackFrame> = per_chunk.into_iter().flatten().collect();
         frames.sort_by_key(|f| f.frame);
-        let tracks = regroup_by_track(&self.path, &frames, &tracks_meta)?;
+        let tracks = regroup_by_track(&self.file.path, &frames, &tracks_meta)?;
         let background = self.background_png()?.unwrap_or_default();
         let mut recording =
             Recording::from_parts(self.meta.clone(), tracks_meta, tracks, background);
         recording.spelling = self.spelling()?;
-        check_consistent(&self.path, &recording)?;
+        check_consistent(&self.file.path, &recording)?;
         Ok(recording)
     }
 
     /// A summary of the file.
     pub fn info(&self) -> Result<BagInfo, BagError> {
-        let stats = self.summary.stats.clone().unwrap_or_default();
-        let mut channels: Vec<ChannelInfo> = self
-            .summary
-            .channels
-            .values()
-            .map(|c| ChannelInfo {
-                topic: c.topic.clone(),
-                schema: c
-                    .schema
-                    .as_ref()
-                    .map(|s| s.name.clone())
-                    .unwrap_or_default(),
-                encoding: c.message_encoding.clone(),
-                messages: stats
-                    .channel_message_counts
-                    .get(&c.id)
-                    .copied()
-                    .unwrap_or(0),
-            })
-            .collect();
-        channels.sort_by(|a, b| a.topic.cmp(&b.topic));
+        let stats = self.file.summary.stats.clone().unwrap_or_default();
+        let channels = self.file.channel_infos();
         let mut metadata = BTreeMap::new();
         let mut site = None;
-        for index in &self.summary.metadata_indexes {
+        for index in &self.file.summary.metadata_indexes {
             if index.name == super::RECORDING_META_RECORD {
-                metadata = mcap::read::metadata(&self.data, index)
-                    .map_err(self.fail())?
+                metadata = mcap::read::metadata(&self.file.data, index)
+                    .map_err(self.file.fail())?
                     .metadata;
             } else if index.name == super::SOURCE_RECORD {
-                site = mcap::read::metadata(&self.data, index)
-                    .map_err(self.fail())?
+                site = mcap::read::metadata(&self.file.data, index)
+                    .map_err(self.file.fail())?
                     .metadata
                     .get("site")
                     .filter(|name| *name != "none")
@@ -449,29 +302,26 @@ impl Bag {
             }
         }
         let compression = self
+            .file
             .summary
             .chunk_indexes
             .first()
             .map(|c| c.compression.clone())
             .unwrap_or_default();
         Ok(BagInfo {
-            bytes: self.data.len() as u64,
+            bytes: self.file.data.len() as u64,
             recording_meta: metadata,
             channels,
             time_range_ns: (stats.message_start_time, stats.message_end_time),
-            attachments: self
-                .summary
-                .attachment_indexes
-                .iter()
-                .map(|a| (a.name.clone(), a.media_type.clone(), a.data_size))
-                .collect(),
+            attachments: self.file.attachment_infos(),
             metadata: self
+                .file
                 .summary
                 .metadata_indexes
                 .iter()
                 .map(|m| m.name.clone())
                 .collect(),
-            chunks: (self.summary.chunk_indexes.len(), compression),
+            chunks: (self.file.summary.chunk_indexes.len(), compression),
             tracks: self.tracks_meta()?.len(),
             site,
         })

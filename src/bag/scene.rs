@@ -17,7 +17,7 @@ pub const SITE_FRAME: &str = "site";
 /// The parent frame: UTM (zone 32 for RounD's locations).
 pub const UTM_FRAME: &str = "utm";
 
-fn color(rgb: Rgb, alpha: f64) -> Color {
+pub(crate) fn color(rgb: Rgb, alpha: f64) -> Color {
     Color {
         r: f64::from(rgb[0]) / 255.0,
         g: f64::from(rgb[1]) / 255.0,
@@ -34,7 +34,7 @@ pub fn timestamp(nanos: u64) -> Timestamp {
     )
 }
 
-fn yaw(heading_deg: f64) -> Quaternion {
+pub(crate) fn yaw(heading_deg: f64) -> Quaternion {
     let half = heading_deg.to_radians() / 2.0;
     Quaternion {
         x: 0.0,
@@ -94,7 +94,7 @@ pub(crate) fn road_users(
     }
 }
 
-const ROAD_USER_ALPHA: f64 = 0.9;
+pub(crate) const ROAD_USER_ALPHA: f64 = 0.9;
 
 /// Protobuf wire format, just what [`encode_road_users`] needs.
 mod wire {

@@ -7,13 +7,13 @@ use std::io::BufWriter;
 use std::path::Path;
 
 use foxglove::Encode;
-use mcap::records::{MessageHeader, Metadata};
-use mcap::{Attachment, Compression, WriteOptions, Writer};
+use mcap::records::Metadata;
+use mcap::{Attachment, Writer};
 use prost::Message;
 
 use super::proto::{self, TrackFrame, TracksMeta};
-use super::{BagError, scene};
-use crate::round::{Recording, recording_meta_fields, temporary_path};
+use super::{BagError, Sequencer, scene};
+use crate::round::{Recording, recording_meta_fields, write_via_temporary};
 use crate::site::{Site, render_background_png};
 
 /// What a conversion wrote.
@@ -228,18 +228,14 @@ pub fn write_mcap(
     path: &Path,
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<ConvertStats, BagError> {
-    let tmp = temporary_path(path);
-    let result = write_to(recording, site, &tmp, progress).and_then(|stats| {
-        std::fs::rename(&tmp, path).map_err(|source| BagError::Io {
+    write_via_temporary(
+        path,
+        |tmp| write_to(recording, site, tmp, progress),
+        |source| BagError::Io {
             path: path.to_path_buf(),
             source,
-        })?;
-        Ok(stats)
-    });
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
+        },
+    )
 }
 
 fn write_to(
@@ -253,13 +249,7 @@ fn write_to(
         source,
     };
     let file = File::create(path).map_err(io_error)?;
-    let options = WriteOptions::new()
-        .compression(Some(Compression::Zstd))
-        .compression_level(1)
-        .compression_threads(0)
-        .chunk_size(Some(4 * 1024 * 1024))
-        .profile("")
-        .library(format!("roundview {}", env!("CARGO_PKG_VERSION")));
+    let options = super::write_options();
     let fail = mcap_error(path);
     let mut writer = options
         .create(BufWriter::with_capacity(1 << 20, file))
@@ -359,37 +349,26 @@ fn write_to(
     }
 
     let mut buffer = Vec::with_capacity(1 << 16);
-    let mut sequence = 0u32;
-    let mut messages = 0u64;
-    let mut put = |writer: &mut Writer<_>, channel_id: u16, nanos: u64, data: &[u8]| {
-        sequence += 1;
-        messages += 1;
-        writer.write_to_known_channel(
-            &MessageHeader {
-                channel_id,
-                sequence,
-                log_time: nanos,
-                publish_time: nanos,
-            },
-            data,
-        )
-    };
+    let mut sink = Sequencer::default();
     let encode_error =
         |what: &str, e: String| BagError::content(path, format!("cannot encode {what}: {e}"));
     let meta_bytes = tracks_meta(recording).encode_to_vec();
-    put(&mut writer, channels.tracks_meta, 0, &meta_bytes).map_err(&fail)?;
+    sink.put(&mut writer, channels.tracks_meta, 0, &meta_bytes)
+        .map_err(&fail)?;
     if let (Some(site), Some(channel)) = (site, channels.site) {
         encode(&scene::site_scene(site), &mut buffer)
             .map_err(|e| encode_error("the site scene", e))?;
-        put(&mut writer, channel, 0, &buffer).map_err(&fail)?;
+        sink.put(&mut writer, channel, 0, &buffer).map_err(&fail)?;
     }
     if let Some(channel) = channels.spelling {
         let spelling = proto::Spelling::of(id, &recording.spelling).encode_to_vec();
-        put(&mut writer, channel, 0, &spelling).map_err(&fail)?;
+        sink.put(&mut writer, channel, 0, &spelling)
+            .map_err(&fail)?;
     }
     encode(&scene::frame_transforms(recording), &mut buffer)
         .map_err(|e| encode_error("the frame tree", e))?;
-    put(&mut writer, channels.tf, 0, &buffer).map_err(&fail)?;
+    sink.put(&mut writer, channels.tf, 0, &buffer)
+        .map_err(&fail)?;
 
     // One thread encodes the per-frame messages while this one writes and compresses them.
     let rate = recording.meta.frame_rate_hz;
@@ -413,7 +392,8 @@ fn write_to(
         for (done, encoded) in receiver.iter().enumerate() {
             let encoded = encoded.map_err(|e| encode_error("a frame", e))?;
             for (channel_id, data) in &encoded.messages {
-                put(&mut writer, *channel_id, encoded.nanos, data).map_err(&fail)?;
+                sink.put(&mut writer, *channel_id, encoded.nanos, data)
+                    .map_err(&fail)?;
             }
             if done % 256 == 0 {
                 progress(done as u64, total);
@@ -427,7 +407,7 @@ fn write_to(
     let bytes = file.metadata().map_err(io_error)?.len();
     progress(total, total);
     Ok(ConvertStats {
-        messages,
+        messages: sink.messages,
         frames: total,
         bytes,
     })

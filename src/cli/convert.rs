@@ -10,7 +10,8 @@ use anyhow::Context;
 use clap::Args;
 
 use super::inputs;
-use crate::bag::{ConvertStats, write_mcap};
+use crate::bag::{ConvertStats, write_family_mcap, write_mcap};
+use crate::levelx::{Dataset, detect_all};
 use crate::round::{ReadOptions, RecordingFiles, RecordingIds, location_label};
 use crate::site::Site;
 
@@ -39,6 +40,10 @@ pub struct ConvertArgs {
     /// Recordings converted at once (default: one per processor).
     #[arg(long)]
     pub jobs: Option<usize>,
+    /// The levelX dataset of the recordings (highD, inD, rounD, exiD, uniD); by default told
+    /// from the tracks header and the folder's name (`inD-dataset-v1.0`), else rounD.
+    #[arg(long, value_parser = inputs::parse_dataset)]
+    pub dataset: Option<Dataset>,
 }
 
 fn output_path(args: &ConvertArgs, recording_id: u32, several: bool) -> PathBuf {
@@ -116,6 +121,30 @@ fn convert_one(
     })
 }
 
+/// Converts a recording of highD, inD, exiD or uniD: every row kept as written.
+fn convert_family(
+    files: &RecordingFiles,
+    dataset: Dataset,
+    output: &Path,
+    strict: bool,
+) -> anyhow::Result<Converted> {
+    let started = Instant::now();
+    let (recording, warnings) = inputs::read_family(files, dataset, strict)?;
+    let mut notes: Vec<String> = warnings.iter().map(|w| format!("warning: {w}")).collect();
+    notes.push(format!(
+        "{dataset}: written without zones (the method's site and models are rounD's)"
+    ));
+    let stats = write_family_mcap(&recording, output)
+        .with_context(|| format!("failed to write {}", output.display()))?;
+    Ok(Converted {
+        output: output.to_path_buf(),
+        stats,
+        minutes: recording.duration_s / 60.0,
+        seconds: started.elapsed().as_secs_f64(),
+        notes,
+    })
+}
+
 fn report(converted: &Converted) -> String {
     let mut text = format!(
         "wrote {}: {} frames, {} messages, {:.1} MB ({:.2} MB per recording-minute) in {:.2} s\n",
@@ -143,6 +172,7 @@ pub fn run(args: ConvertArgs, progress: bool) -> anyhow::Result<()> {
         ..Sites::default()
     };
     let recordings = inputs::find(&args.inputs, args.recordings.as_ref())?;
+    let datasets = detect_all(&recordings, args.dataset)?;
     let several = recordings.len() > 1
         || args.inputs.iter().any(|p| p.is_dir()) && args.output.extension().is_none();
     if several {
@@ -188,7 +218,10 @@ pub fn run(args: ConvertArgs, progress: bool) -> anyhow::Result<()> {
                         break;
                     };
                     let output = output_path(&args, files.recording_id, several);
-                    let result = convert_one(files, &sites, &output, args.strict);
+                    let result = match datasets[i] {
+                        Dataset::RounD => convert_one(files, &sites, &output, args.strict),
+                        other => convert_family(files, other, &output, args.strict),
+                    };
                     if result.is_err() {
                         failed.store(true, Ordering::Relaxed);
                     }

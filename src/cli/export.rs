@@ -11,7 +11,7 @@ use crate::round::write_recording;
 /// Arguments of `roundview export`.
 #[derive(Debug, Args)]
 pub struct ExportArgs {
-    /// An MCAP file written by `roundview convert`.
+    /// An MCAP file written by `roundview convert` (of any levelX dataset).
     pub input: PathBuf,
     /// Output folder: the files go to OUT/data/XX_* (names from the recording id only).
     #[arg(long, short)]
@@ -20,6 +20,15 @@ pub struct ExportArgs {
 
 /// Runs `roundview export`.
 pub fn run(args: ExportArgs) -> anyhow::Result<()> {
+    if crate::bag::is_family(&args.input).context("failed to open the MCAP file")? {
+        let (dataset, id, rows, tracks) =
+            crate::bag::export_family(&args.input, &args.output.join("data"))
+                .context("failed to write the files back")?;
+        return super::print(&format!(
+            "wrote {dataset} recording {id:02}: {rows} rows\n  {}\n",
+            super::shown(&tracks).display()
+        ));
+    }
     let bag = Bag::open(&args.input).context("failed to open the MCAP file")?;
     let recording = bag
         .to_recording()

@@ -20,6 +20,9 @@ pub struct InfoArgs {
 
 /// Runs `roundview info`.
 pub fn run(args: InfoArgs) -> anyhow::Result<()> {
+    if crate::bag::is_family(&args.input).context("failed to open the MCAP file")? {
+        return family(&args);
+    }
     let bag = Bag::open(&args.input).context("failed to open the MCAP file")?;
     let info = bag.info().context("failed to read the file's summary")?;
     if args.json {
@@ -54,8 +57,29 @@ pub fn run(args: InfoArgs) -> anyhow::Result<()> {
             crate::round::location_label(meta.location_id)
         )?,
     }
+    write_contents(&mut out, &info.channels, &info.attachments)?;
+    writeln!(out, "  metadata: {}", info.metadata.join(", "))?;
+    write_recording_meta(&mut out, &info.recording_meta)?;
+    super::print(&out)
+}
+
+/// The recordingMeta row, `column=value` on one line.
+fn write_recording_meta(
+    out: &mut String,
+    fields: &std::collections::BTreeMap<String, String>,
+) -> std::fmt::Result {
+    let fields: Vec<String> = fields.iter().map(|(k, v)| format!("{k}={v}")).collect();
+    writeln!(out, "  recordingMeta: {}", fields.join(" "))
+}
+
+/// The channels with their counts and schemas, and the attachments, a line each.
+fn write_contents(
+    out: &mut String,
+    channels: &[crate::bag::ChannelInfo],
+    attachments: &[(String, String, u64)],
+) -> std::fmt::Result {
     writeln!(out, "  channels:")?;
-    for c in &info.channels {
+    for c in channels {
         writeln!(
             out,
             "    {:<22} {:>8} msgs  {} ({})",
@@ -63,15 +87,34 @@ pub fn run(args: InfoArgs) -> anyhow::Result<()> {
         )?;
     }
     writeln!(out, "  attachments:")?;
-    for (name, media_type, bytes) in &info.attachments {
+    for (name, media_type, bytes) in attachments {
         writeln!(out, "    {name} ({media_type}, {bytes} bytes)")?;
     }
-    writeln!(out, "  metadata: {}", info.metadata.join(", "))?;
-    let fields: Vec<String> = info
-        .recording_meta
-        .iter()
-        .map(|(k, v)| format!("{k}={v}"))
-        .collect();
-    writeln!(out, "  recordingMeta: {}", fields.join(" "))?;
+    Ok(())
+}
+
+/// `info` of an MCAP of highD, inD, exiD or uniD.
+fn family(args: &InfoArgs) -> anyhow::Result<()> {
+    let info = crate::bag::family_info(&args.input).context("failed to read the file's summary")?;
+    if args.json {
+        return super::print(&(serde_json::to_string_pretty(&info)? + "\n"));
+    }
+    let mut out = String::new();
+    writeln!(
+        out,
+        "{}: {} recording {:02}, {} rows, {:.1} MB",
+        args.input.display(),
+        info.dataset,
+        info.recording_id,
+        info.rows,
+        info.bytes as f64 / 1e6
+    )?;
+    writeln!(
+        out,
+        "  site: none ({}): zones, labels and predictions do not apply",
+        info.dataset
+    )?;
+    write_contents(&mut out, &info.channels, &info.attachments)?;
+    write_recording_meta(&mut out, &info.recording_meta)?;
     super::print(&out)
 }

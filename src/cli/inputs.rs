@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 
 use crate::bag::Bag;
+use crate::levelx::Dataset;
 use crate::round::{
     ReadOptions, Reading, RecordingFiles, RecordingIds, location_label, read_recording_meta_file,
     read_recording_with, resolve_all,
@@ -28,6 +29,35 @@ pub(crate) fn read(files: &RecordingFiles, options: ReadOptions) -> anyhow::Resu
     let what = if options.strict { " (--strict)" } else { "" };
     read_recording_with(files, options)
         .with_context(|| format!("failed to read recording {:02}{what}", files.recording_id))
+}
+
+/// Parses `--dataset` (highD, inD, rounD, exiD, uniD, in any case).
+pub(crate) fn parse_dataset(text: &str) -> Result<Dataset, String> {
+    Dataset::parse(text).ok_or_else(|| {
+        format!("`{text}` is not a levelX dataset (expected highD, inD, rounD, exiD or uniD)")
+    })
+}
+
+/// Reads one recording of highD, inD, exiD or uniD; under `strict` a warning is an error.
+pub(crate) fn read_family(
+    files: &RecordingFiles,
+    dataset: Dataset,
+    strict: bool,
+) -> anyhow::Result<(
+    crate::levelx::FamilyRecording,
+    Vec<crate::round::FormatError>,
+)> {
+    let what = format!(
+        "failed to read {dataset} recording {:02}",
+        files.recording_id
+    );
+    let (recording, warnings) =
+        crate::levelx::read_family(&crate::levelx::family_files(files, dataset), dataset)
+            .with_context(|| what.clone())?;
+    if strict && let Some(first) = warnings.first() {
+        return Err(anyhow::Error::new(first.clone()).context(format!("{what} (--strict)")));
+    }
+    Ok((recording, warnings))
 }
 
 /// Ids as a user reads them: `00, 01, 02-23`.
@@ -105,6 +135,16 @@ pub(crate) fn at_location(
     why: &str,
     quiet: bool,
 ) -> anyhow::Result<Vec<RecordingFiles>> {
+    if let Some(other) = files.iter().find_map(|f| {
+        let dataset = crate::levelx::detect(f, None);
+        (dataset != Dataset::RounD).then(|| (f.tracks.clone(), dataset))
+    }) {
+        anyhow::bail!(
+            "{} is a {} recording: the method's zones, maneuvers and models are rounD's",
+            other.0.display(),
+            other.1
+        );
+    }
     keep_at_location(
         files,
         |f| {

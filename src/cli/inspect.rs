@@ -6,6 +6,7 @@ use clap::Args;
 
 use super::inputs;
 use crate::config::MethodConfig;
+use crate::levelx::{Dataset, FamilySummary, detect_all};
 use crate::round::{ReadOptions, RecordingIds};
 use crate::site::Site;
 use crate::summary::{overlaps_table, summarize};
@@ -34,6 +35,10 @@ pub struct InspectArgs {
     /// Also list the pairs of road users whose boxes overlap (always in the JSON).
     #[arg(long)]
     pub overlaps: bool,
+    /// The levelX dataset of the recordings (highD, inD, rounD, exiD, uniD); by default told
+    /// from the tracks header and the folder's name, else rounD.
+    #[arg(long, value_parser = inputs::parse_dataset)]
+    pub dataset: Option<Dataset>,
 }
 
 /// Runs `roundview inspect`.
@@ -45,8 +50,19 @@ pub fn run(args: InspectArgs) -> anyhow::Result<()> {
         strict: args.strict,
         keep_spelling: false,
     };
+    let datasets = detect_all(&recordings, args.dataset)?;
     let mut summaries = Vec::new();
-    for files in &recordings {
+    for (files, dataset) in recordings.iter().zip(datasets) {
+        if dataset != Dataset::RounD {
+            let (recording, warnings) = inputs::read_family(files, dataset, args.strict)?;
+            let mut summary = FamilySummary::of(&recording);
+            summary.warnings = warnings.iter().map(ToString::to_string).collect();
+            if !args.json {
+                super::print(&summary.to_string())?;
+            }
+            summaries.push(serde_json::to_value(&summary)?);
+            continue;
+        }
         let reading = inputs::read(files, options)?;
         let recording = &reading.recording;
         let site = Site::for_location(recording.meta.location_id, chosen.as_ref());
@@ -58,7 +74,7 @@ pub fn run(args: InspectArgs) -> anyhow::Result<()> {
                 super::print(&overlaps_table(&summary.overlaps))?;
             }
         }
-        summaries.push(summary);
+        summaries.push(serde_json::to_value(&summary)?);
     }
     if args.json {
         super::print(&(serde_json::to_string_pretty(&summaries)? + "\n"))?;

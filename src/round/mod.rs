@@ -19,6 +19,7 @@ pub(crate) mod tests;
 use std::ops::Range;
 
 pub use dataset::{DatasetFolder, RecordingFiles, RecordingIds, resolve_all, resolve_recordings};
+pub(crate) use error::format_error;
 pub use error::{FormatError, Problem, RoundError};
 pub use number::{write_fixed4, write_shortest};
 pub use read::{

@@ -19,6 +19,9 @@ rows = 0
 mismatches = 0
 first_frame = None
 tracks_meta = None
+levelx_header = None
+levelx_rows = 0
+levelx_bad_lines = 0
 with open(sys.argv[1], "rb") as f:
     reader = make_reader(f, decoder_factories=[DecoderFactory()], validate_crcs=True)
     summary = reader.get_summary()
@@ -42,6 +45,15 @@ with open(sys.argv[1], "rb") as f:
             last_positions = {t: (x, y) for t, x, y in zip(proto.track_id, proto.x_center, proto.y_center)}
         elif channel.topic == "/round/tracks_meta":
             tracks_meta = {"tracks": len(proto.track_id), "classes": sorted(set(proto.classes if hasattr(proto, "classes") else getattr(proto, "class")))}
+        elif channel.topic == "/levelx/files":
+            levelx_header = proto.tracks_header.decode().rstrip("\r\n").split(",")
+        elif channel.topic == "/levelx/tracks":
+            levelx_rows += len(proto.row)
+            for line in proto.line:
+                if len(line.decode().rstrip("\r\n").split(",")) != len(levelx_header):
+                    levelx_bad_lines += 1
+        elif channel.topic == "/scene/road_users" and levelx_header is not None:
+            scene_entities += len(SceneUpdate.FromString(message.data).entities)
         elif channel.topic == "/scene/road_users":
             scene = SceneUpdate.FromString(message.data)
             scene_entities += len(scene.entities)
@@ -61,6 +73,9 @@ print(json.dumps({
     "scene_mismatches": mismatches,
     "first_frame": first_frame,
     "tracks_meta": tracks_meta,
+    "levelx_columns": levelx_header,
+    "levelx_rows": levelx_rows,
+    "levelx_bad_lines": levelx_bad_lines,
     "metadata": metadata,
     "attachments": attachments,
     "chunk_compression": sorted({c.compression for c in summary.chunk_indexes}),

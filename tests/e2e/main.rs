@@ -5,6 +5,7 @@ mod bag;
 mod clients;
 mod dataset;
 mod inspect;
+mod levelx;
 mod model;
 mod replay;
 mod synth;
