@@ -26,6 +26,9 @@ use crate::levelx::FamilyRecording;
 use crate::round::{AgentClass, write_atomically, write_via_temporary};
 use crate::style::{class_color, class_height_m};
 
+/// The smallest box drawn: inD's and uniD's VRUs may be 0 m by 0 m.
+const MIN_DRAWN_SIZE_M: f64 = 0.3;
+
 /// The class roundview draws a class word as (highD writes `Car`, inD `truck_bus`).
 fn drawn_class(word: &str) -> AgentClass {
     AgentClass::parse(&word.to_ascii_lowercase()).unwrap_or(AgentClass::Car)
@@ -60,8 +63,8 @@ fn road_users(
                         orientation: Some(yaw(r.heading_deg[row])),
                     }),
                     size: Some(Vector3 {
-                        x: track.length_m.max(0.3),
-                        y: track.width_m.max(0.3),
+                        x: track.length_m.max(MIN_DRAWN_SIZE_M),
+                        y: track.width_m.max(MIN_DRAWN_SIZE_M),
                         z: height,
                     }),
                     color: Some(color(class_color(class), ROAD_USER_ALPHA)),

@@ -163,9 +163,9 @@ fn report(converted: &Converted) -> String {
 
 /// Runs `roundview convert`.
 pub fn run(args: ConvertArgs, progress: bool) -> anyhow::Result<()> {
-    // Every recording allocates and frees tens of MB (the parsed table, the CSV written back
-    // for the round-trip check, the MCAP chunks); pages kept spare the kernel's zeroing of
-    // fresh ones (a fifth of a conversion's time without it).
+    // Every recording allocates and frees tens of MB (the parsed table, the blocks written back
+    // for the round-trip check, the MCAP chunks): with the freed pages kept, the next
+    // recording of a folder reuses them instead of having the kernel zero fresh ones.
     crate::keep_freed_pages();
     let sites = Sites {
         chosen: inputs::chosen_site(args.site.as_deref())?,
