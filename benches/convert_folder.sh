@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # Converting a whole dataset folder: 24 fifteen-minute recordings (about 6 M rows, made by
 # tools/make_real_shaped_dataset.sh) against one of them converted alone, in the same run.
-# Prints the time per recording both ways, the floor's ratio (folder time against
-# single-recording time x 24 / cores: at most 1.3) and the peak memory of the folder run
-# (floor: under 1.5 GB).
+# Three rounds of one recording alone then the folder; prints every time, the floor's ratio
+# of the best of each (folder time against single-recording time x 24 / cores: at most 1.3),
+# each round's ratio, and the peak memory of the folder runs (floor: under 1.5 GB).
 # usage: benches/convert_folder.sh [DATASET_DIR]   (made in a scratch folder when not given)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -28,13 +28,24 @@ folder() {
   /usr/bin/time -f "%e %M" -o "$work/folder.time" "$roundview" --quiet convert "$dataset" -o "$work/mcaps" >/dev/null
   cat "$work/folder.time"
 }
-# Alternate: single, folder, single (the mean of the two singles is the baseline).
-s1=$(single); read -r folder_s folder_kb <<< "$(folder)"; s2=$(single)
-single_s=$(echo "($s1 + $s2) / 2" | bc -l)
+# Three rounds, each one recording alone then the folder; the floor compares the best of each.
+singles=(); folders=(); peaks=()
+for round in 1 2 3; do
+  singles+=("$(single)")
+  read -r folder_s folder_kb <<< "$(folder)"
+  folders+=("$folder_s"); peaks+=("$folder_kb")
+done
+best() { printf '%s\n' "$@" | sort -g | head -1; }
+single_s=$(best "${singles[@]}"); folder_s=$(best "${folders[@]}"); peak_kb=$(best "${peaks[@]}" | tail -1)
+peak_kb=$(printf '%s\n' "${peaks[@]}" | sort -g | tail -1)
 echo "dataset: 24 recordings, $rows rows, $cores cores"
-printf 'one recording alone:      %.2f s (%.2f and %.2f)\n' "$single_s" "$s1" "$s2"
-printf 'the folder:               %.2f s, %.2f s per recording\n' "$folder_s" "$(echo "$folder_s / 24" | bc -l)"
+echo "one recording alone (3 runs): ${singles[*]} s"
+echo "the folder (3 runs):          ${folders[*]} s"
+printf 'best: one recording %.2f s, the folder %.2f s (%.2f s per recording)\n' "$single_s" "$folder_s" "$(echo "$folder_s / 24" | bc -l)"
 printf 'folder / (single x 24 / cores): %.2fx (floor: at most 1.3x)\n' "$(echo "$folder_s / ($single_s * 24 / $cores)" | bc -l)"
+for i in 0 1 2; do
+  printf '  round %d: %.2fx\n' "$((i + 1))" "$(echo "${folders[$i]} / (${singles[$i]} * 24 / $cores)" | bc -l)"
+done
 printf 'folder / (single x 24):         %.2fx (what running them one after another would take)\n' "$(echo "$folder_s / ($single_s * 24)" | bc -l)"
-echo "peak memory of the folder run: $((folder_kb / 1024)) MB (floor: under 1536 MB)"
+echo "peak memory of the folder runs: at most $((peak_kb / 1024)) MB (floor: under 1536 MB)"
 echo "MCAP: $(du -sm "$work/mcaps" | cut -f1) MB for 24 x 15 minutes"

@@ -9,24 +9,21 @@ pub fn write_fixed4(out: &mut Vec<u8>, value: f64) {
         out.extend_from_slice(format!("{value:.4}").as_bytes());
         return;
     }
-    let mut units = scaled.abs() as u64;
+    let units = scaled.abs() as u64;
     if value.is_sign_negative() {
         out.push(b'-');
     }
-    let mut digits = [0u8; 24];
-    let mut n = 0;
-    // At least five digits so that the decimal point always has one digit before it.
-    while units > 0 || n < 5 {
-        digits[n] = b'0' + (units % 10) as u8;
-        units /= 10;
-        n += 1;
-    }
-    for i in (0..n).rev() {
-        out.push(digits[i]);
-        if i == 4 {
-            out.push(b'.');
-        }
-    }
+    // The whole part through itoa (two digits a step), then the four decimals.
+    let mut whole = itoa::Buffer::new();
+    out.extend_from_slice(whole.format(units / 10_000).as_bytes());
+    let fraction = (units % 10_000) as u16;
+    out.extend_from_slice(&[
+        b'.',
+        b'0' + (fraction / 1000) as u8,
+        b'0' + (fraction / 100 % 10) as u8,
+        b'0' + (fraction / 10 % 10) as u8,
+        b'0' + (fraction % 10) as u8,
+    ]);
 }
 
 /// Appends `value` in its shortest form that reads back exactly.

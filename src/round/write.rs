@@ -150,7 +150,7 @@ pub(crate) fn tracks_csv_is(recording: &Recording, input: &[u8]) -> bool {
         return false;
     };
     let rows = recording.tracks.len();
-    let group = 2 * rayon::current_num_threads().max(1);
+    let group = 8 * rayon::current_num_threads().max(1);
     let starts: Vec<usize> = (0..rows).step_by(CSV_BLOCK_ROWS).collect();
     let mut buffers: Vec<Vec<u8>> = vec![Vec::new(); group];
     for group_starts in starts.chunks(group) {
