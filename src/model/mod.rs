@@ -43,8 +43,8 @@ pub use net::{Decoded, Encoded, Net};
 pub use optim::Adam;
 pub use physics::{Baseline, baseline_future};
 pub use predictor::{
-    ANCHORS_FILE, COMMAND_FILE, CONFIG_FILE, LossParts, METRICS_FILE, Phase, Prediction, Predictor,
-    WEIGHTS_FILE,
+    ANCHORS_FILE, COMMAND_FILE, CONFIG_FILE, Fnv, LossParts, METRICS_FILE, Phase, Prediction,
+    Predictor, WEIGHTS_FILE,
 };
 pub use train::{
     CHECKPOINT_OPTIMIZER, CHECKPOINT_STATE, CHECKPOINT_WEIGHTS, EpochReport, Silent, TrainProgress,

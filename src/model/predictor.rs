@@ -162,6 +162,61 @@ pub struct Predictor {
     device: Device,
 }
 
+impl Predictor {
+    /// A fingerprint of the model: FNV-1a over its configuration, its anchors and every
+    /// weight (in name order), so that two models differ in it when they predict differently.
+    pub fn fingerprint(&self) -> Result<u64, ModelError> {
+        let mut hash = Fnv::default();
+        hash.write(
+            serde_json::to_string(&self.config)
+                .unwrap_or_default()
+                .as_bytes(),
+        );
+        if let Some(anchors) = &self.anchors {
+            hash.write(
+                serde_json::to_string(anchors)
+                    .unwrap_or_default()
+                    .as_bytes(),
+            );
+        }
+        let data = self
+            .varmap
+            .data()
+            .lock()
+            .map_err(|_| candle_core::Error::Msg("variable map poisoned".into()))?;
+        let mut names: Vec<&String> = data.keys().collect();
+        names.sort();
+        for name in names {
+            hash.write(name.as_bytes());
+            let values: Vec<f32> = data[name].as_tensor().flatten_all()?.to_vec1()?;
+            for v in values {
+                hash.write(&v.to_le_bytes());
+            }
+        }
+        Ok(hash.0)
+    }
+}
+
+/// The 64-bit FNV-1a hash (a stable fingerprint, not a cryptographic one).
+#[derive(Debug, Clone, Copy)]
+pub struct Fnv(pub u64);
+
+impl Default for Fnv {
+    fn default() -> Self {
+        Fnv(0xcbf2_9ce4_8422_2325)
+    }
+}
+
+impl Fnv {
+    /// Mixes `bytes` in.
+    pub fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.0 ^= u64::from(b);
+            self.0 = self.0.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    }
+}
+
 /// Overwrites every weight with seeded values of PyTorch's default initialisation
 /// (uniform in +-1/sqrt(fan in)); batch-norm parameters keep their identity values.
 fn seed_weights(varmap: &VarMap, seed: u64) -> candle_core::Result<()> {

@@ -101,6 +101,16 @@ impl Drawing {
         [mean, truth]
     }
 
+    /// Clears what a frame's predictions drew (the prediction entities, the truth and the
+    /// maneuver probabilities) at the current time.
+    pub fn clear(rec: &rerun::RecordingStream) -> Result<(), VizError> {
+        for entity in [viz::PREDICTION, viz::TRUTH, viz::MANEUVERS] {
+            rec.log(entity, &rerun::Clear::recursive())
+                .map_err(|e| VizError::Rerun(e.to_string()))?;
+        }
+        Ok(())
+    }
+
     /// Logs the frame's predictions at the current time.
     pub fn log(self, rec: &rerun::RecordingStream) -> Result<(), VizError> {
         let n = self.means.len();

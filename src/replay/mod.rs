@@ -257,6 +257,40 @@ pub(crate) fn measure_into(
     )
 }
 
+/// The recording id of a replay: made from the input recording, the model and the options,
+/// so that two replays opened together never merge (`replay-02-3d-a-<fingerprint>`), and
+/// the same replay always gets the same one.
+fn recording_id(
+    meta: &crate::round::RecordingMeta,
+    predictor: &Predictor,
+    options: &ReplayOptions,
+    frames: (u32, u32),
+) -> Result<String, ReplayError> {
+    let mut hash = crate::model::Fnv::default();
+    let fields = crate::round::recording_meta_fields(meta);
+    for (name, value) in &fields {
+        hash.write(name.as_bytes());
+        hash.write(value.as_bytes());
+    }
+    hash.write(&predictor.fingerprint()?.to_le_bytes());
+    hash.write(
+        format!(
+            "{frames:?} {:?} {} {} {}",
+            options.tracks,
+            options.modes,
+            options.rate_frames,
+            options.baseline.name()
+        )
+        .as_bytes(),
+    );
+    Ok(format!(
+        "replay-{:02}-{}-{:016x}",
+        meta.recording_id,
+        predictor.config.variant.name().to_lowercase(),
+        hash.0
+    ))
+}
+
 /// Replays `bag` through `predictor` into the Rerun recording `output` (written through a
 /// temporary file).
 pub fn replay(
@@ -273,7 +307,11 @@ pub fn replay(
     crate::round::write_via_temporary(
         output,
         |tmp| {
-            let rec = viz::create(tmp, &format!("roundview-replay-{:02}", meta.recording_id))?;
+            let rec = viz::create(
+                tmp,
+                viz::REPLAY_APPLICATION,
+                &recording_id(&meta, predictor, options, (first, last))?,
+            )?;
             viz::send_blueprint(&rec)?;
             viz::log_site(&rec, site, &background)?;
             if let Some(anchors) = &predictor.anchors {
@@ -293,6 +331,7 @@ pub fn replay(
             rec.send_property("replay", &rerun::TextDocument::new(parameters.clone()))
                 .map_err(|e| VizError::Rerun(e.to_string()))?;
             let mut measure = Measure::new(predictor, options.baseline);
+            let mut drawn = false;
             let frames = for_each_window(
                 bag,
                 site,
@@ -317,8 +356,16 @@ pub fn replay(
                             k += 1;
                         }
                         if start == k {
+                            // A prediction frame without predictions (the egos asked for
+                            // have left): what the last one drew is cleared, not left on
+                            // screen until the end.
+                            if drawn && frame.is_multiple_of(options.rate_frames) {
+                                Drawing::clear(&rec)?;
+                                drawn = false;
+                            }
                             continue;
                         }
+                        drawn = true;
                         let mut drawing = Drawing::default();
                         let mut frame_main = measure.main.empty_like("frame");
                         let mut frame_baseline = measure.baseline.empty_like("frame");

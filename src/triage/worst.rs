@@ -87,6 +87,33 @@ pub(crate) fn write(
             other.site.name
         )));
     }
+    // Made from the inputs, the model and the worst cases drawn, so that two triages opened
+    // together do not merge.
+    let mut hash = crate::model::Fnv::default();
+    for input in inputs {
+        hash.write(&input.bag.recording_meta().recording_id.to_le_bytes());
+        hash.write(&input.bag.recording_meta().location_id.to_le_bytes());
+    }
+    hash.write(
+        &predictor
+            .fingerprint()
+            .map_err(crate::replay::ReplayError::from)?
+            .to_le_bytes(),
+    );
+    for &i in worst {
+        hash.write(
+            format!(
+                "{} {} {}",
+                cases[i].recording_id, cases[i].track_id, cases[i].frame
+            )
+            .as_bytes(),
+        );
+    }
+    let recording_id = format!(
+        "triage-{}-{:016x}",
+        predictor.config.variant.name().to_lowercase(),
+        hash.0
+    );
     let background = first
         .bag
         .display_background_png()
@@ -95,7 +122,7 @@ pub(crate) fn write(
     crate::round::write_via_temporary(
         path,
         |tmp| {
-            let rec = viz::create(tmp, "roundview-triage")?;
+            let rec = viz::create(tmp, viz::TRIAGE_APPLICATION, &recording_id)?;
             send_blueprint(&rec)?;
             viz::log_site(&rec, &first.site, &background)?;
             if let Some(anchors) = &predictor.anchors {

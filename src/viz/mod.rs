@@ -33,6 +33,8 @@ pub const HISTORY: &str = "world/history";
 pub const TRUTH: &str = "world/truth";
 /// Entity of the mixture means.
 pub const MIXTURE: &str = "world/prediction/mean";
+/// Everything a prediction draws lies below this.
+pub const PREDICTION: &str = "world/prediction";
 /// Entity of the most probable modes.
 pub const MODES: &str = "world/prediction/modes";
 /// Entity of the anchors the drawn modes came from.
@@ -73,14 +75,25 @@ fn rgba(rgb: Rgb, alpha: u8) -> rerun::Color {
     rerun::Color::from_unmultiplied_rgba(rgb[0], rgb[1], rgb[2], alpha)
 }
 
-/// Opens a recording stream that writes `path`, deterministic for the same `recording_id`.
-pub fn create(path: &Path, recording_id: &str) -> Result<RecordingStream, VizError> {
+/// The application id of replay's recordings (replay and triage differ, so that files opened
+/// together keep their own blueprints).
+pub const REPLAY_APPLICATION: &str = "roundview-replay";
+/// The application id of triage's recordings.
+pub const TRIAGE_APPLICATION: &str = "roundview-triage";
+
+/// Opens a recording stream of `application_id` that writes `path`, deterministic for the
+/// same `recording_id`.
+pub fn create(
+    path: &Path,
+    application_id: &'static str,
+    recording_id: &str,
+) -> Result<RecordingStream, VizError> {
     // Chunks flush by size only, never by wall-clock time, so chunking is deterministic.
     let batcher = rerun::log::ChunkBatcherConfig {
         flush_tick: std::time::Duration::MAX,
         ..rerun::log::ChunkBatcherConfig::DEFAULT
     };
-    let rec = rerun::RecordingStreamBuilder::new("roundview")
+    let rec = rerun::RecordingStreamBuilder::new(application_id)
         .batcher_config(batcher)
         .recording_id(recording_id)
         .recording_name(recording_id)
@@ -159,6 +172,9 @@ pub fn log_site(rec: &RecordingStream, site: &Site, background_png: &[u8]) -> Re
         &LineStrips2D::new(strips)
             .with_class_ids(class_ids)
             .with_labels(labels)
+            // The viewer hides the labels of an entity with more than 30 instances unless
+            // told to show them: the site has 33 zones.
+            .with_show_labels(true)
             .with_radii([0.12])
             .with_draw_order(-5.0),
     )
@@ -250,6 +266,7 @@ pub fn log_agents(rec: &RecordingStream, agents: &[AgentBox]) -> Result<(), VizE
         &LineStrips2D::new(strips)
             .with_colors(colors)
             .with_labels(labels)
+            .with_show_labels(true)
             .with_radii([0.18])
             .with_draw_order(5.0),
     )
@@ -274,7 +291,7 @@ pub fn log_paths(
         .with_radii([radius_m])
         .with_draw_order(3.0);
     if let Some(labels) = labels {
-        archetype = archetype.with_labels(labels);
+        archetype = archetype.with_labels(labels).with_show_labels(true);
     }
     rec.log(entity, &archetype).map_err(rerun_error)
 }

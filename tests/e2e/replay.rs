@@ -219,3 +219,106 @@ fn the_demo_replays_the_embedded_recording_through_the_shipped_model() {
     // The shipped model beats constant velocity at 4 s on the embedded recording.
     assert!(model["rmse_m"][3].as_f64().unwrap() < baseline["rmse_m"][3].as_f64().unwrap());
 }
+
+/// What rerun-sdk's RrdReader finds in a recording (tests/clients/rrd_facts.py).
+fn rrd_facts(python: &Path, rrd: &Path) -> Value {
+    let output = Command::new(python)
+        .arg(script("rrd_facts.py"))
+        .arg(rrd)
+        .output()
+        .unwrap();
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    serde_json::from_slice(&output.stdout).unwrap()
+}
+
+#[test]
+fn recordings_open_right_labels_shown_stale_predictions_cleared_ids_distinct() {
+    let Some(python) = python() else { return };
+    let (model, mcap, _) = fixtures();
+    // An ego that leaves the view a good while before the end of the recording.
+    let recording = roundview::round::read_recording(
+        &roundview::round::DatasetFolder::open(short_dataset())
+            .unwrap()
+            .recording(2)
+            .unwrap(),
+    )
+    .unwrap();
+    let last = recording.meta.last_frame();
+    let ego = recording
+        .tracks_meta
+        .iter()
+        .find(|t| !t.class.is_vru() && t.num_frames > 300 && t.final_frame + 300 < last)
+        .expect("a vehicle that leaves early");
+    let dir = tempfile::tempdir().unwrap();
+    let rrd = dir.path().join("ego.rrd");
+    let ego_id = ego.track_id.to_string();
+    replay(&rrd, &["--tracks", &ego_id]);
+    let facts = rrd_facts(&python, &rrd);
+    assert_eq!(facts["zone_labels_shown"], true, "{facts}");
+    let means: Vec<u64> = serde_json::from_value(facts["mean_frames"].clone()).unwrap();
+    let clears: Vec<u64> = serde_json::from_value(facts["clear_frames"].clone()).unwrap();
+    let (last_mean, last_clear) = (means.last().copied(), clears.last().copied());
+    assert!(
+        last_mean.is_some() && last_clear > last_mean,
+        "the ego's last prediction (frame {last_mean:?}) is cleared after it left: {facts}"
+    );
+    assert!(
+        last_clear <= Some(u64::from(ego.final_frame) + 8),
+        "{facts}"
+    );
+    assert_eq!(facts["stores"][0]["application_id"], "roundview-replay");
+
+    // The same recording through another model: another recording id.
+    let shipped = dir.path().join("shipped.rrd");
+    run_ok(&[
+        "replay",
+        mcap.to_str().unwrap(),
+        "--model",
+        PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("assets/models/3d-a")
+            .to_str()
+            .unwrap(),
+        "-o",
+        shipped.to_str().unwrap(),
+        "--tracks",
+        &ego_id,
+    ]);
+    let other = rrd_facts(&python, &shipped);
+    let ids = [
+        facts["stores"][0]["recording_id"]
+            .as_str()
+            .unwrap()
+            .to_string(),
+        other["stores"][0]["recording_id"]
+            .as_str()
+            .unwrap()
+            .to_string(),
+    ];
+    assert!(ids[0].starts_with("replay-02-3d-a-"), "{ids:?}");
+    assert_ne!(ids[0], ids[1], "two models' replays would merge");
+
+    // Triage's worst.rrd is its own application, so it keeps its own blueprint.
+    let out = dir.path().join("triage");
+    run_ok(&[
+        "triage",
+        mcap.to_str().unwrap(),
+        "--model",
+        model.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--top",
+        "3",
+    ]);
+    let triage = rrd_facts(&python, &out.join("worst.rrd"));
+    assert_eq!(triage["stores"][0]["application_id"], "roundview-triage");
+    assert!(
+        triage["stores"][0]["recording_id"]
+            .as_str()
+            .unwrap()
+            .starts_with("triage-3d-a-")
+    );
+}
