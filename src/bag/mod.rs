@@ -32,6 +32,9 @@ pub const ROAD_USERS_TOPIC: &str = "/scene/road_users";
 pub const SITE_TOPIC: &str = "/scene/site";
 /// The vehicles' poses, per frame (`foxglove.PosesInFrame`).
 pub const POSES_TOPIC: &str = "/poses/vehicles";
+/// The background image for Foxglove's Image panel, once at time 0
+/// (`foxglove.CompressedImage`, PNG).
+pub const BACKGROUND_TOPIC: &str = "/map/background";
 /// The frame tree, once at time 0 (`foxglove.FrameTransforms`).
 pub const TF_TOPIC: &str = "/tf";
 /// How the input files were spelled, once at time 0 (`roundview.Spelling`), only in files

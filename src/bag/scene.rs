@@ -12,9 +12,11 @@ use crate::round::Recording;
 use crate::site::Site;
 use crate::style::{Rgb, class_color, class_height_m, location_color};
 
-/// The frame of RounD's local metric coordinates.
-pub const SITE_FRAME: &str = "site";
-/// The parent frame: UTM (zone 32 for RounD's locations).
+/// The frame of RounD's local metric coordinates, the root of the frame tree: Foxglove's 3D
+/// panel follows the root frame and picks `map` first, so it opens on the traffic.
+pub const SITE_FRAME: &str = "map";
+/// UTM (zone 32 for RounD's locations), a child of [`SITE_FRAME`] placed at minus the
+/// recording's UTM origin, never the root (the 3D panel would open 5.6e6 m away).
 pub const UTM_FRAME: &str = "utm";
 
 pub(crate) fn color(rgb: Rgb, alpha: f64) -> Color {
@@ -84,6 +86,25 @@ pub(crate) fn road_users(
                     }),
                     color: Some(color(class_color(class), ROAD_USER_ALPHA)),
                 }],
+                metadata: road_user_metadata(recording, t.track_id[row])
+                    .into_iter()
+                    .map(|(key, value)| KeyValuePair { key, value })
+                    .collect(),
+                texts: vec![TextPrimitive {
+                    pose: Some(Pose {
+                        position: Some(Vector3 {
+                            x: t.x_m[row],
+                            y: t.y_m[row],
+                            z: height + LABEL_HEIGHT_M,
+                        }),
+                        orientation: Some(yaw(0.0)),
+                    }),
+                    billboard: true,
+                    font_size: LABEL_FONT_SIZE,
+                    scale_invariant: true,
+                    color: Some(color([255, 255, 255], 1.0)),
+                    text: t.track_id[row].to_string(),
+                }],
                 ..Default::default()
             }
         })
@@ -95,6 +116,39 @@ pub(crate) fn road_users(
 }
 
 pub(crate) const ROAD_USER_ALPHA: f64 = 0.9;
+/// How far above a road user's box its label floats, m.
+const LABEL_HEIGHT_M: f64 = 0.5;
+/// The labels' size in screen pixels (scale invariant).
+const LABEL_FONT_SIZE: f64 = 14.0;
+
+/// What a road user's entity carries besides its shapes: its class and size.
+pub(crate) fn road_user_metadata(recording: &Recording, track_id: u32) -> [(String, String); 3] {
+    let track = &recording.tracks_meta[track_id as usize];
+    [
+        ("class".to_string(), track.class.as_str().to_string()),
+        ("length_m".to_string(), format!("{:.2}", track.length_m)),
+        ("width_m".to_string(), format!("{:.2}", track.width_m)),
+    ]
+}
+
+/// The metadata entries of every track's entity, encoded once (field 6 of `SceneEntity`,
+/// index = track id), for [`encode_road_users`].
+pub fn encode_road_user_metadata(recording: &Recording) -> Vec<Vec<u8>> {
+    use wire::bytes;
+    (0..recording.num_tracks() as u32)
+        .map(|id| {
+            let mut out = Vec::new();
+            let mut pair = Vec::new();
+            for (key, value) in road_user_metadata(recording, id) {
+                pair.clear();
+                bytes(&mut pair, 1, key.as_bytes());
+                bytes(&mut pair, 2, value.as_bytes());
+                bytes(&mut out, 6, &pair);
+            }
+            out
+        })
+        .collect()
+}
 
 /// Protobuf wire format, just what [`encode_road_users`] needs.
 mod wire {
@@ -136,6 +190,7 @@ mod wire {
 /// same message (a test decodes it with Foxglove's own types), several times faster.
 pub fn encode_road_users(
     recording: &Recording,
+    metadata: &[Vec<u8>],
     rows: &[usize],
     nanos: u64,
     lifetime_nanos: u64,
@@ -194,7 +249,32 @@ pub fn encode_road_users(
         bytes(&mut entity, 2, SITE_FRAME.as_bytes());
         bytes(&mut entity, 3, format_id(&mut id, t.track_id[row]));
         bytes(&mut entity, 4, &lifetime);
+        if let Some(fields) = metadata.get(t.track_id[row] as usize) {
+            entity.extend_from_slice(fields);
+        }
         bytes(&mut entity, 8, &cube);
+        // texts: the track id floating above the box, facing the camera.
+        cube.clear();
+        part.clear();
+        inner.clear();
+        double(&mut inner, 1, t.x_m[row]);
+        double(&mut inner, 2, t.y_m[row]);
+        double(&mut inner, 3, height + LABEL_HEIGHT_M);
+        bytes(&mut part, 1, &inner);
+        inner.clear();
+        double(&mut inner, 4, 1.0);
+        bytes(&mut part, 2, &inner);
+        bytes(&mut cube, 1, &part);
+        uint(&mut cube, 2, 1);
+        double(&mut cube, 3, LABEL_FONT_SIZE);
+        uint(&mut cube, 4, 1);
+        part.clear();
+        for channel in 1..=4 {
+            double(&mut part, channel, 1.0);
+        }
+        bytes(&mut cube, 5, &part);
+        bytes(&mut cube, 6, format_id(&mut id, t.track_id[row]));
+        bytes(&mut entity, 13, &cube);
         bytes(out, 2, &entity);
     }
 }
@@ -331,16 +411,17 @@ pub fn site_scene(site: &Site) -> SceneUpdate {
     }
 }
 
-/// The frame tree: the site's local frame placed in UTM at the recording's origin.
+/// The frame tree: `map` (the recording's local frame) the root, UTM its child, whose
+/// origin lies at minus the recording's UTM origin.
 pub fn frame_transforms(recording: &Recording) -> FrameTransforms {
     FrameTransforms {
         transforms: vec![FrameTransform {
             timestamp: Some(timestamp(0)),
-            parent_frame_id: UTM_FRAME.into(),
-            child_frame_id: SITE_FRAME.into(),
+            parent_frame_id: SITE_FRAME.into(),
+            child_frame_id: UTM_FRAME.into(),
             translation: Some(Vector3 {
-                x: recording.meta.x_utm_origin_m,
-                y: recording.meta.y_utm_origin_m,
+                x: -recording.meta.x_utm_origin_m,
+                y: -recording.meta.y_utm_origin_m,
                 z: 0.0,
             }),
             rotation: Some(yaw(0.0)),
@@ -363,7 +444,8 @@ mod tests {
         assert!(rows.len() > 3);
         let nanos = 4_000_000_123;
         let mut bytes = Vec::new();
-        encode_road_users(&recording, &rows, nanos, 80_000_000, &mut bytes);
+        let metadata = encode_road_user_metadata(&recording);
+        encode_road_users(&recording, &metadata, &rows, nanos, 80_000_000, &mut bytes);
         let decoded = SceneUpdate::decode(bytes.as_slice()).unwrap();
         assert_eq!(decoded, road_users(&recording, &rows, nanos, 80_000_000));
     }

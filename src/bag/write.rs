@@ -35,6 +35,7 @@ struct Channels {
     poses: u16,
     tf: u16,
     spelling: Option<u16>,
+    background: u16,
 }
 
 fn mcap_error(path: &Path) -> impl Fn(mcap::McapError) -> BagError + '_ {
@@ -117,6 +118,11 @@ fn add_channels<W: std::io::Write + std::io::Seek>(
             super::TF_TOPIC,
             true,
         )?,
+        background: add_foxglove_channel::<foxglove::schemas::CompressedImage, _>(
+            writer,
+            super::BACKGROUND_TOPIC,
+            true,
+        )?,
         spelling: match with_spelling {
             true => {
                 let schema = writer.add_schema(
@@ -188,6 +194,7 @@ struct EncodedFrame {
 
 fn encode_frame(
     recording: &Recording,
+    metadata: &[Vec<u8>],
     frame: u32,
     rows: &[usize],
     rate: f64,
@@ -197,7 +204,14 @@ fn encode_frame(
     let nanos = super::frame_nanos(frame, rate);
     let track_bytes = track_frame(recording, frame, rows).encode_to_vec();
     let mut scene_bytes = Vec::with_capacity(rows.len() * 160);
-    scene::encode_road_users(recording, rows, nanos, lifetime_nanos, &mut scene_bytes);
+    scene::encode_road_users(
+        recording,
+        metadata,
+        rows,
+        nanos,
+        lifetime_nanos,
+        &mut scene_bytes,
+    );
     let mut pose_bytes = Vec::new();
     encode(
         &scene::vehicle_poses(recording, rows, nanos),
@@ -365,6 +379,22 @@ fn write_to(
         sink.put(&mut writer, channel, 0, &spelling)
             .map_err(&fail)?;
     }
+    let image = match (&drawn_background, recording.background_png.is_empty()) {
+        (_, false) => Some(recording.background_png.as_slice()),
+        (Some(drawn), true) => Some(drawn.as_slice()),
+        (None, true) => None,
+    };
+    if let Some(png) = image {
+        let message = foxglove::schemas::CompressedImage {
+            timestamp: Some(scene::timestamp(0)),
+            frame_id: scene::SITE_FRAME.into(),
+            data: png.to_vec().into(),
+            format: "png".into(),
+        };
+        encode(&message, &mut buffer).map_err(|e| encode_error("the background image", e))?;
+        sink.put(&mut writer, channels.background, 0, &buffer)
+            .map_err(&fail)?;
+    }
     encode(&scene::frame_transforms(recording), &mut buffer)
         .map_err(|e| encode_error("the frame tree", e))?;
     sink.put(&mut writer, channels.tf, 0, &buffer)
@@ -375,6 +405,7 @@ fn write_to(
     let lifetime_nanos = super::frame_nanos(2, rate);
     let (frames, rows) = rows_by_frame(recording);
     let total = frames.len() as u64;
+    let metadata = &scene::encode_road_user_metadata(recording);
     let (sender, receiver) = std::sync::mpsc::sync_channel::<Result<EncodedFrame, String>>(256);
     std::thread::scope(|scope| -> Result<(), BagError> {
         let frames = &frames;
@@ -382,8 +413,15 @@ fn write_to(
         let channel_ids = (channels.tracks, channels.road_users, channels.poses);
         scope.spawn(move || {
             for (&frame, rows) in frames.iter().zip(rows) {
-                let encoded =
-                    encode_frame(recording, frame, rows, rate, lifetime_nanos, channel_ids);
+                let encoded = encode_frame(
+                    recording,
+                    metadata,
+                    frame,
+                    rows,
+                    rate,
+                    lifetime_nanos,
+                    channel_ids,
+                );
                 if sender.send(encoded).is_err() {
                     break;
                 }

@@ -8,6 +8,8 @@ usage: python mcap_read.py FILE.mcap
 import json
 import sys
 
+from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
@@ -22,6 +24,11 @@ tracks_meta = None
 levelx_header = None
 levelx_rows = 0
 levelx_bad_lines = 0
+unlabelled = 0
+tf_roots = []
+entity_frames = set()
+image_format = None
+image_is_png = False
 with open(sys.argv[1], "rb") as f:
     reader = make_reader(f, decoder_factories=[DecoderFactory()], validate_crcs=True)
     summary = reader.get_summary()
@@ -54,13 +61,25 @@ with open(sys.argv[1], "rb") as f:
                     levelx_bad_lines += 1
         elif channel.topic == "/scene/road_users" and levelx_header is not None:
             scene_entities += len(SceneUpdate.FromString(message.data).entities)
+        elif channel.topic == "/tf":
+            tree = FrameTransforms.FromString(message.data)
+            children = {t.child_frame_id for t in tree.transforms}
+            tf_roots = sorted({t.parent_frame_id for t in tree.transforms} - children)
+        elif channel.topic == "/map/background":
+            image = CompressedImage.FromString(message.data)
+            image_format = image.format
+            image_is_png = image.data[:8] == b"\x89PNG\r\n\x1a\n"
         elif channel.topic == "/scene/road_users":
             scene = SceneUpdate.FromString(message.data)
             scene_entities += len(scene.entities)
             for entity in scene.entities:
+                entity_frames.add(entity.frame_id)
+                keys = {kv.key for kv in entity.metadata}
+                if not entity.texts or entity.texts[0].text != entity.id or "class" not in keys:
+                    unlabelled += 1
                 x, y = last_positions.get(int(entity.id), (None, None))
                 cube = entity.cubes[0]
-                if entity.frame_id != "site" or x is None or abs(cube.pose.position.x - x) > 1e-9 or abs(cube.pose.position.y - y) > 1e-9:
+                if entity.frame_id != "map" or x is None or abs(cube.pose.position.x - x) > 1e-9 or abs(cube.pose.position.y - y) > 1e-9:
                     mismatches += 1
 
 print(json.dumps({
@@ -73,6 +92,11 @@ print(json.dumps({
     "scene_mismatches": mismatches,
     "first_frame": first_frame,
     "tracks_meta": tracks_meta,
+    "unlabelled_entities": unlabelled,
+    "tf_roots": tf_roots,
+    "entity_frames": sorted(entity_frames),
+    "image_format": image_format,
+    "image_is_png": image_is_png,
     "levelx_columns": levelx_header,
     "levelx_rows": levelx_rows,
     "levelx_bad_lines": levelx_bad_lines,

@@ -132,7 +132,14 @@ fn python_mcap_reads_and_decodes_every_message() {
     assert_eq!(seen["counts"]["/scene/site"], 1);
     assert_eq!(seen["counts"]["/round/tracks_meta"], 1);
     assert_eq!(seen["counts"]["/tf"], 1);
-    assert_eq!(seen["decoded"], 3 * 4501 + 3);
+    assert_eq!(seen["counts"]["/map/background"], 1);
+    assert_eq!(seen["decoded"], 3 * 4501 + 4);
+    // Foxglove opens on the traffic: the frame tree's root is the road users' frame.
+    assert_eq!(seen["tf_roots"], serde_json::json!(["map"]));
+    assert_eq!(seen["entity_frames"], serde_json::json!(["map"]));
+    assert_eq!(seen["unlabelled_entities"], 0, "every road user has its label and metadata");
+    assert_eq!(seen["image_format"], "png");
+    assert_eq!(seen["image_is_png"], true);
     let recording = embedded_recording();
     assert_eq!(seen["rows"], recording.tracks.len());
     assert_eq!(seen["scene_entities"], recording.tracks.len());
