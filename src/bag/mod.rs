@@ -35,6 +35,8 @@ pub const POSES_TOPIC: &str = "/poses/vehicles";
 /// The background image for Foxglove's Image panel, once at time 0
 /// (`foxglove.CompressedImage`, PNG).
 pub const BACKGROUND_TOPIC: &str = "/map/background";
+/// Every road user's WGS84 position per frame, for the Map panel (`foxglove.LocationFixes`).
+pub const LOCATION_FIXES_TOPIC: &str = "/map/location_fixes";
 /// The frame tree, once at time 0 (`foxglove.FrameTransforms`).
 pub const TF_TOPIC: &str = "/tf";
 /// How the input files were spelled, once at time 0 (`roundview.Spelling`), only in files

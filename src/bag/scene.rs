@@ -3,9 +3,9 @@
 //! poses, and the frame tree (`site` placed in UTM).
 
 use foxglove::schemas::{
-    Color, FrameTransform, FrameTransforms, KeyValuePair, LinePrimitive, Point3, Pose,
-    PosesInFrame, Quaternion, SceneEntity, SceneUpdate, TextPrimitive, Timestamp, Vector3,
-    line_primitive,
+    Color, FrameTransform, FrameTransforms, KeyValuePair, LinePrimitive, LocationFix,
+    LocationFixes, Point3, Pose, PosesInFrame, Quaternion, SceneEntity, SceneUpdate, TextPrimitive,
+    Timestamp, Vector3, line_primitive,
 };
 
 use crate::round::Recording;
@@ -409,6 +409,53 @@ pub fn site_scene(site: &Site) -> SceneUpdate {
         deletions: vec![],
         entities,
     }
+}
+
+/// The UTM zone of a recording, from its latitude and longitude (RounD's are in zone 32U), or
+/// `None` where they lie outside UTM's latitudes.
+pub fn utm_zone(recording: &Recording) -> Option<(u8, char)> {
+    let (lat, lon) = (
+        recording.meta.lat_location_deg,
+        recording.meta.lon_location_deg,
+    );
+    Some((
+        utm::lat_lon_to_zone_number(lat, lon),
+        utm::lat_to_zone_letter(lat)?,
+    ))
+}
+
+/// Every road user of a frame as a WGS84 position for Foxglove's Map panel: its local
+/// position plus the recording's UTM origin, converted in `zone`; each fix's frame is its
+/// track id. Positions that do not convert (an origin outside the zone) are left out.
+pub fn location_fixes(
+    recording: &Recording,
+    rows: &[usize],
+    nanos: u64,
+    (zone, letter): (u8, char),
+) -> LocationFixes {
+    let t = &recording.tracks;
+    let m = &recording.meta;
+    let fixes = rows
+        .iter()
+        .filter_map(|&row| {
+            let (latitude, longitude) = utm::wsg84_utm_to_lat_lon(
+                m.x_utm_origin_m + t.x_m[row],
+                m.y_utm_origin_m + t.y_m[row],
+                zone,
+                letter,
+            )
+            .ok()?;
+            Some(LocationFix {
+                timestamp: Some(timestamp(nanos)),
+                frame_id: t.track_id[row].to_string(),
+                latitude,
+                longitude,
+                altitude: 0.0,
+                ..Default::default()
+            })
+        })
+        .collect();
+    LocationFixes { fixes }
 }
 
 /// The frame tree: `map` (the recording's local frame) the root, UTM its child, whose

@@ -36,6 +36,7 @@ struct Channels {
     tf: u16,
     spelling: Option<u16>,
     background: u16,
+    location_fixes: u16,
 }
 
 fn mcap_error(path: &Path) -> impl Fn(mcap::McapError) -> BagError + '_ {
@@ -118,6 +119,11 @@ fn add_channels<W: std::io::Write + std::io::Seek>(
             super::TF_TOPIC,
             true,
         )?,
+        location_fixes: add_foxglove_channel::<foxglove::schemas::LocationFixes, _>(
+            writer,
+            super::LOCATION_FIXES_TOPIC,
+            false,
+        )?,
         background: add_foxglove_channel::<foxglove::schemas::CompressedImage, _>(
             writer,
             super::BACKGROUND_TOPIC,
@@ -189,7 +195,17 @@ fn tracks_meta(recording: &Recording) -> TracksMeta {
 /// The encoded messages of one frame, ready to write.
 struct EncodedFrame {
     nanos: u64,
-    messages: [(u16, Vec<u8>); 3],
+    messages: Vec<(u16, Vec<u8>)>,
+}
+
+/// The channels of the per-frame messages, and the UTM zone of the location fixes.
+#[derive(Clone, Copy)]
+struct FrameChannels {
+    tracks: u16,
+    road_users: u16,
+    poses: u16,
+    location_fixes: u16,
+    zone: Option<(u8, char)>,
 }
 
 fn encode_frame(
@@ -199,7 +215,7 @@ fn encode_frame(
     rows: &[usize],
     rate: f64,
     lifetime_nanos: u64,
-    (tracks, road_users, poses): (u16, u16, u16),
+    channels: FrameChannels,
 ) -> Result<EncodedFrame, String> {
     let nanos = super::frame_nanos(frame, rate);
     let track_bytes = track_frame(recording, frame, rows).encode_to_vec();
@@ -217,14 +233,20 @@ fn encode_frame(
         &scene::vehicle_poses(recording, rows, nanos),
         &mut pose_bytes,
     )?;
-    Ok(EncodedFrame {
-        nanos,
-        messages: [
-            (tracks, track_bytes),
-            (road_users, scene_bytes),
-            (poses, pose_bytes),
-        ],
-    })
+    let mut messages = vec![
+        (channels.tracks, track_bytes),
+        (channels.road_users, scene_bytes),
+        (channels.poses, pose_bytes),
+    ];
+    if let Some(zone) = channels.zone {
+        let mut fix_bytes = Vec::new();
+        encode(
+            &scene::location_fixes(recording, rows, nanos, zone),
+            &mut fix_bytes,
+        )?;
+        messages.push((channels.location_fixes, fix_bytes));
+    }
+    Ok(EncodedFrame { nanos, messages })
 }
 
 fn encode<T: Encode>(message: &T, buffer: &mut Vec<u8>) -> Result<(), String> {
@@ -410,7 +432,13 @@ fn write_to(
     std::thread::scope(|scope| -> Result<(), BagError> {
         let frames = &frames;
         let rows = &rows;
-        let channel_ids = (channels.tracks, channels.road_users, channels.poses);
+        let channel_ids = FrameChannels {
+            tracks: channels.tracks,
+            road_users: channels.road_users,
+            poses: channels.poses,
+            location_fixes: channels.location_fixes,
+            zone: scene::utm_zone(recording),
+        };
         scope.spawn(move || {
             for (&frame, rows) in frames.iter().zip(rows) {
                 let encoded = encode_frame(

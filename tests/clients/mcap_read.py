@@ -6,10 +6,12 @@ the foxglove.SceneUpdate messages decoded again with Foxglove's published descri
 usage: python mcap_read.py FILE.mcap
 """
 import json
+import math
 import sys
 
 from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+from foxglove_schemas_protobuf.LocationFixes_pb2 import LocationFixes
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
@@ -29,6 +31,8 @@ tf_roots = []
 entity_frames = set()
 image_format = None
 image_is_png = False
+fixes = 0
+fix_positions = []
 with open(sys.argv[1], "rb") as f:
     reader = make_reader(f, decoder_factories=[DecoderFactory()], validate_crcs=True)
     summary = reader.get_summary()
@@ -65,6 +69,11 @@ with open(sys.argv[1], "rb") as f:
             tree = FrameTransforms.FromString(message.data)
             children = {t.child_frame_id for t in tree.transforms}
             tf_roots = sorted({t.parent_frame_id for t in tree.transforms} - children)
+        elif channel.topic == "/map/location_fixes":
+            for fix in LocationFixes.FromString(message.data).fixes:
+                fixes += 1
+                if fixes % 97 == 0:
+                    fix_positions.append((fix.latitude, fix.longitude))
         elif channel.topic == "/map/background":
             image = CompressedImage.FromString(message.data)
             image_format = image.format
@@ -82,7 +91,21 @@ with open(sys.argv[1], "rb") as f:
                 if entity.frame_id != "map" or x is None or abs(cube.pose.position.x - x) > 1e-9 or abs(cube.pose.position.y - y) > 1e-9:
                     mismatches += 1
 
+def metres(a, b):
+    """Great-circle distance between two (lat, lon) in degrees, m."""
+    la1, lo1, la2, lo2 = map(math.radians, (a[0], a[1], b[0], b[1]))
+    h = math.sin((la2 - la1) / 2) ** 2 + math.cos(la1) * math.cos(la2) * math.sin((lo2 - lo1) / 2) ** 2
+    return 2 * 6371000 * math.asin(math.sqrt(h))
+
+
+meta = metadata.get("round.recording_meta", {})
+far = None
+if fix_positions and "latLocation" in meta:
+    here = (float(meta["latLocation"]), float(meta["lonLocation"]))
+    far = max(metres(here, p) for p in fix_positions)
 print(json.dumps({
+    "location_fixes": fixes,
+    "farthest_fix_m": far,
     "profile": header.profile,
     "library": header.library,
     "counts": counts,

@@ -133,11 +133,19 @@ fn python_mcap_reads_and_decodes_every_message() {
     assert_eq!(seen["counts"]["/round/tracks_meta"], 1);
     assert_eq!(seen["counts"]["/tf"], 1);
     assert_eq!(seen["counts"]["/map/background"], 1);
-    assert_eq!(seen["decoded"], 3 * 4501 + 4);
+    assert_eq!(seen["counts"]["/map/location_fixes"], 4501);
+    assert_eq!(seen["decoded"], 4 * 4501 + 4);
+    // The Map panel shows the traffic where the recording says it is.
+    assert_eq!(seen["location_fixes"], embedded_recording().tracks.len());
+    let far = seen["farthest_fix_m"].as_f64().expect("fixes decoded");
+    assert!(far < 200.0, "a fix {far:.0} m from latLocation/lonLocation");
     // Foxglove opens on the traffic: the frame tree's root is the road users' frame.
     assert_eq!(seen["tf_roots"], serde_json::json!(["map"]));
     assert_eq!(seen["entity_frames"], serde_json::json!(["map"]));
-    assert_eq!(seen["unlabelled_entities"], 0, "every road user has its label and metadata");
+    assert_eq!(
+        seen["unlabelled_entities"], 0,
+        "every road user has its label and metadata"
+    );
     assert_eq!(seen["image_format"], "png");
     assert_eq!(seen["image_is_png"], true);
     let recording = embedded_recording();
