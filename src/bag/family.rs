@@ -175,6 +175,10 @@ fn write_to(recording: &FamilyRecording, path: &Path) -> Result<ConvertStats, Ba
         ),
         ("dataset".to_string(), dataset.name().to_string()),
         (
+            "recording_id".to_string(),
+            format!("{:02}", recording.recording_id),
+        ),
+        (
             "location".to_string(),
             format!("location {}", recording.location_id),
         ),

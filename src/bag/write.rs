@@ -327,6 +327,10 @@ fn write_to(
         ),
         ("dataset".to_string(), "rounD".to_string()),
         (
+            "recording_id".to_string(),
+            format!("{:02}", recording.meta.recording_id),
+        ),
+        (
             "location".to_string(),
             crate::round::location_label(recording.meta.location_id),
         ),
