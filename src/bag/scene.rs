@@ -3,9 +3,9 @@
 //! poses, and the frame tree (`site` placed in UTM).
 
 use foxglove::schemas::{
-    Color, FrameTransform, FrameTransforms, KeyValuePair, LinePrimitive, LocationFix,
-    LocationFixes, Point3, Pose, PosesInFrame, Quaternion, SceneEntity, SceneUpdate, TextPrimitive,
-    Timestamp, Vector3, line_primitive,
+    Color, FrameTransform, FrameTransforms, KeyValuePair, LinePrimitive, Point3, Pose,
+    PosesInFrame, Quaternion, SceneEntity, SceneUpdate, TextPrimitive, Timestamp, Vector3,
+    line_primitive,
 };
 
 use crate::round::Recording;
@@ -426,13 +426,16 @@ pub fn utm_zone(recording: &Recording) -> Option<(u8, char)> {
 
 /// Every road user of a frame as a WGS84 position for Foxglove's Map panel: its local
 /// position plus the recording's UTM origin, converted in `zone`; each fix's frame is its
-/// track id. Positions that do not convert (an origin outside the zone) are left out.
-pub fn location_fixes(
+/// track id. Positions that do not convert (an origin outside the zone) are left out. (The
+/// reference that [`encode_location_fixes`] is tested against.)
+#[cfg(test)]
+pub(crate) fn location_fixes(
     recording: &Recording,
     rows: &[usize],
     nanos: u64,
     (zone, letter): (u8, char),
-) -> LocationFixes {
+) -> foxglove::schemas::LocationFixes {
+    use foxglove::schemas::{LocationFix, LocationFixes};
     let t = &recording.tracks;
     let m = &recording.meta;
     let fixes = rows
@@ -456,6 +459,41 @@ pub fn location_fixes(
         })
         .collect();
     LocationFixes { fixes }
+}
+
+/// [`location_fixes`] encoded straight to protobuf bytes (`foxglove.LocationFixes`), without
+/// a `String` per fix.
+pub fn encode_location_fixes(
+    recording: &Recording,
+    rows: &[usize],
+    nanos: u64,
+    (zone, letter): (u8, char),
+    out: &mut Vec<u8>,
+) {
+    use wire::{bytes, double, uint};
+    let t = &recording.tracks;
+    let m = &recording.meta;
+    let mut time = Vec::with_capacity(16);
+    uint(&mut time, 1, nanos / 1_000_000_000);
+    uint(&mut time, 2, nanos % 1_000_000_000);
+    let mut fix = Vec::with_capacity(64);
+    let mut id = itoa_buffer();
+    for &row in rows {
+        let Ok((latitude, longitude)) = utm::wsg84_utm_to_lat_lon(
+            m.x_utm_origin_m + t.x_m[row],
+            m.y_utm_origin_m + t.y_m[row],
+            zone,
+            letter,
+        ) else {
+            continue;
+        };
+        fix.clear();
+        double(&mut fix, 1, latitude);
+        double(&mut fix, 2, longitude);
+        bytes(&mut fix, 6, &time);
+        bytes(&mut fix, 7, format_id(&mut id, t.track_id[row]));
+        bytes(out, 1, &fix);
+    }
 }
 
 /// The frame tree: `map` (the recording's local frame) the root, UTM its child, whose
@@ -495,5 +533,20 @@ mod tests {
         encode_road_users(&recording, &metadata, &rows, nanos, 80_000_000, &mut bytes);
         let decoded = SceneUpdate::decode(bytes.as_slice()).unwrap();
         assert_eq!(decoded, road_users(&recording, &rows, nanos, 80_000_000));
+    }
+
+    #[test]
+    fn hand_encoded_location_fixes_decode_as_the_foxglove_message() {
+        let recording = crate::synth::test_recording(8.0, 40.0, 7);
+        let rows: Vec<usize> = (0..recording.tracks.len())
+            .filter(|&r| recording.tracks.frame[r] == 100)
+            .collect();
+        let zone = utm_zone(&recording).unwrap();
+        let mut bytes = Vec::new();
+        encode_location_fixes(&recording, &rows, 4_000_000_123, zone, &mut bytes);
+        let decoded = foxglove::schemas::LocationFixes::decode(bytes.as_slice()).unwrap();
+        let reference = location_fixes(&recording, &rows, 4_000_000_123, zone);
+        assert_eq!(decoded.fixes.len(), rows.len());
+        assert_eq!(decoded, reference);
     }
 }

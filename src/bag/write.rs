@@ -239,11 +239,8 @@ fn encode_frame(
         (channels.poses, pose_bytes),
     ];
     if let Some(zone) = channels.zone {
-        let mut fix_bytes = Vec::new();
-        encode(
-            &scene::location_fixes(recording, rows, nanos, zone),
-            &mut fix_bytes,
-        )?;
+        let mut fix_bytes = Vec::with_capacity(rows.len() * 48);
+        scene::encode_location_fixes(recording, rows, nanos, zone, &mut fix_bytes);
         messages.push((channels.location_fixes, fix_bytes));
     }
     Ok(EncodedFrame { nanos, messages })
