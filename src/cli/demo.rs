@@ -20,6 +20,9 @@ pub struct DemoArgs {
     /// A model directory (default: the shipped 3D-A model).
     #[arg(long)]
     pub model: Option<PathBuf>,
+    /// Live viewing of the replay.
+    #[command(flatten)]
+    pub live: super::LiveArgs,
 }
 
 /// Runs `roundview demo`.
@@ -49,7 +52,10 @@ pub fn run(args: DemoArgs, progress: bool) -> anyhow::Result<()> {
     super::replay::run_replay(
         &bag,
         &predictor,
-        &ReplayOptions::default(),
+        &ReplayOptions {
+            live: args.live.live(),
+            ..ReplayOptions::default()
+        },
         &args.out.join("demo.rrd"),
         progress,
     )?;

@@ -112,6 +112,35 @@ pub(crate) fn load_site(path: Option<&Path>) -> anyhow::Result<Site> {
     }
 }
 
+/// Streaming to a viewer while the .rrd is written (replay, triage, demo).
+#[derive(Debug, Clone, clap::Args)]
+pub struct LiveArgs {
+    /// Also start a Rerun viewer (`rerun` on PATH) and stream to it.
+    #[arg(long)]
+    pub spawn: bool,
+    /// Also stream to a running Rerun viewer at URL (default: the viewer's
+    /// rerun+http://127.0.0.1:9876/proxy); nothing listening there is an error.
+    #[arg(
+        long,
+        value_name = "URL",
+        num_args = 0..=1,
+        default_missing_value = crate::viz::DEFAULT_VIEWER_URL,
+        conflicts_with = "spawn"
+    )]
+    pub connect: Option<String>,
+}
+
+impl LiveArgs {
+    /// The viewer to stream to, if any.
+    pub fn live(&self) -> Option<crate::viz::Live> {
+        match (&self.connect, self.spawn) {
+            (Some(url), _) => Some(crate::viz::Live::Connect(url.clone())),
+            (None, true) => Some(crate::viz::Live::Spawn),
+            (None, false) => None,
+        }
+    }
+}
+
 /// A progress bar on stderr, or none when progress is off.
 pub(crate) fn progress_bar(enabled: bool, message: &str) -> Option<indicatif::ProgressBar> {
     enabled.then(|| {

@@ -48,6 +48,9 @@ pub struct ReplayArgs {
     /// The baseline to compare with.
     #[arg(long, value_enum, default_value = "cv")]
     pub baseline: Baseline,
+    /// Live viewing.
+    #[command(flatten)]
+    pub live: super::LiveArgs,
 }
 
 /// The shipped default model.
@@ -118,6 +121,7 @@ fn replay_one(
         modes: args.modes,
         rate_frames: args.rate,
         baseline: args.baseline,
+        live: args.live.live(),
         ..ReplayOptions::default()
     };
     run_replay(bag, predictor, &options, output, progress)?;

@@ -65,6 +65,9 @@ pub struct TriageArgs {
     /// Write the metrics table as CSV instead of Parquet.
     #[arg(long)]
     pub csv: bool,
+    /// Live viewing of worst.rrd.
+    #[command(flatten)]
+    pub live: super::LiveArgs,
 }
 
 fn parse_class(word: &str) -> Result<AgentClass, String> {
@@ -170,6 +173,7 @@ pub fn run(args: TriageArgs, progress: bool) -> anyhow::Result<()> {
         baseline: args.baseline,
         csv: args.csv,
         context_s: args.context_s,
+        live: args.live.live(),
     };
     if let Some(models) = &args.compare {
         let started = Instant::now();

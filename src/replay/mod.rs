@@ -39,6 +39,8 @@ pub struct ReplayOptions {
     pub baseline: Baseline,
     /// Frames processed per window.
     pub window_frames: u32,
+    /// A viewer to stream to while the file is written.
+    pub live: Option<viz::Live>,
 }
 
 impl Default for ReplayOptions {
@@ -50,6 +52,7 @@ impl Default for ReplayOptions {
             rate_frames: 4,
             baseline: Baseline::Cv,
             window_frames: 750,
+            live: None,
         }
     }
 }
@@ -311,6 +314,7 @@ pub fn replay(
                 tmp,
                 viz::REPLAY_APPLICATION,
                 &recording_id(&meta, predictor, options, (first, last))?,
+                options.live.as_ref(),
             )?;
             viz::send_blueprint(&rec)?;
             viz::log_site(&rec, site, &background)?;

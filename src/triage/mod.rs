@@ -53,6 +53,8 @@ pub struct TriageOptions {
     pub csv: bool,
     /// Context shown before and after each worst case, s.
     pub context_s: f64,
+    /// A viewer to stream worst.rrd to while it is written.
+    pub live: Option<crate::viz::Live>,
 }
 
 impl Default for TriageOptions {
@@ -66,6 +68,7 @@ impl Default for TriageOptions {
             baseline: Baseline::Cv,
             csv: false,
             context_s: 4.0,
+            live: None,
         }
     }
 }

@@ -122,7 +122,12 @@ pub(crate) fn write(
     crate::round::write_via_temporary(
         path,
         |tmp| {
-            let rec = viz::create(tmp, viz::TRIAGE_APPLICATION, &recording_id)?;
+            let rec = viz::create(
+                tmp,
+                viz::TRIAGE_APPLICATION,
+                &recording_id,
+                options.live.as_ref(),
+            )?;
             send_blueprint(&rec)?;
             viz::log_site(&rec, &first.site, &background)?;
             if let Some(anchors) = &predictor.anchors {

@@ -54,12 +54,38 @@ pub const MANEUVERS: &str = "maneuvers";
 /// Entity of the report.
 pub const REPORT: &str = "report";
 
+/// A viewer to stream a recording to while it is written, besides the file.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Live {
+    /// Start a viewer (the `rerun` executable on PATH) and stream to it.
+    Spawn,
+    /// Stream to a running viewer or server at this gRPC URL
+    /// (`rerun+http://127.0.0.1:9876/proxy`, the viewer's default).
+    Connect(String),
+}
+
+/// The default gRPC URL of a Rerun viewer.
+pub const DEFAULT_VIEWER_URL: &str = "rerun+http://127.0.0.1:9876/proxy";
+/// How long a connection to the viewer may take before `--connect` is an error.
+const CONNECT_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(2);
+/// How often a live recording's chunks go out (the file's content is the same).
+const LIVE_FLUSH: std::time::Duration = std::time::Duration::from_millis(100);
+
 /// Errors of writing a Rerun recording.
 #[derive(Debug, thiserror::Error)]
 pub enum VizError {
     /// The Rerun SDK failed.
     #[error("rerun: {0}")]
     Rerun(String),
+    /// Nothing answers at the viewer URL.
+    #[error("no Rerun viewer answers at {url} (start one with `rerun`, or pass --spawn)")]
+    Connect {
+        /// The URL.
+        url: String,
+        /// Why the connection failed.
+        #[source]
+        source: std::io::Error,
+    },
 }
 
 fn rerun_error(e: impl std::fmt::Display) -> VizError {
@@ -81,25 +107,67 @@ pub const REPLAY_APPLICATION: &str = "roundview-replay";
 /// The application id of triage's recordings.
 pub const TRIAGE_APPLICATION: &str = "roundview-triage";
 
+/// The proxy URL of a viewer, checked: something must accept a connection there within
+/// [`CONNECT_TIMEOUT`].
+fn viewer_uri(url: &str) -> Result<rerun::external::re_uri::ProxyUri, VizError> {
+    use std::net::ToSocketAddrs as _;
+    let uri: rerun::external::re_uri::ProxyUri = url
+        .parse()
+        .map_err(|e| VizError::Rerun(format!("{url}: not a viewer URL ({e})")))?;
+    let address = format!("{}:{}", uri.origin.host, uri.origin.port);
+    let unreachable = |source| VizError::Connect {
+        url: url.to_string(),
+        source,
+    };
+    let socket = address
+        .to_socket_addrs()
+        .map_err(unreachable)?
+        .next()
+        .ok_or_else(|| unreachable(std::io::Error::other("the host has no address")))?;
+    std::net::TcpStream::connect_timeout(&socket, CONNECT_TIMEOUT).map_err(unreachable)?;
+    Ok(uri)
+}
+
 /// Opens a recording stream of `application_id` that writes `path`, deterministic for the
-/// same `recording_id`.
+/// same `recording_id`; with `live`, it streams to a viewer as well.
 pub fn create(
     path: &Path,
     application_id: &'static str,
     recording_id: &str,
+    live: Option<&Live>,
 ) -> Result<RecordingStream, VizError> {
-    // Chunks flush by size only, never by wall-clock time, so chunking is deterministic.
+    // A file alone: chunks flush by size only, never by wall-clock time, so chunking is
+    // deterministic. Live: they go out every LIVE_FLUSH, so the viewer shows them at once.
     let batcher = rerun::log::ChunkBatcherConfig {
-        flush_tick: std::time::Duration::MAX,
+        flush_tick: match live {
+            Some(_) => LIVE_FLUSH,
+            None => std::time::Duration::MAX,
+        },
         ..rerun::log::ChunkBatcherConfig::DEFAULT
     };
-    let rec = rerun::RecordingStreamBuilder::new(application_id)
+    let builder = rerun::RecordingStreamBuilder::new(application_id)
         .batcher_config(batcher)
         .recording_id(recording_id)
         .recording_name(recording_id)
-        .recording_started(rerun::components::Timestamp::from(0i64))
-        .save(path)
-        .map_err(rerun_error)?;
+        .recording_started(rerun::components::Timestamp::from(0i64));
+    let rec = match live {
+        None => builder.save(path).map_err(rerun_error)?,
+        Some(live) => {
+            let url = match live {
+                Live::Connect(url) => url.clone(),
+                Live::Spawn => {
+                    let spawned = rerun::spawn(&rerun::SpawnOptions::default())
+                        .map_err(|e| VizError::Rerun(format!("cannot start the viewer: {e}")))?;
+                    format!("rerun+http://127.0.0.1:{}/proxy", spawned.port)
+                }
+            };
+            let uri = viewer_uri(&url)?;
+            let file = rerun::sink::FileSink::new(path).map_err(rerun_error)?;
+            builder
+                .set_sinks((file, rerun::sink::GrpcSink::new(uri)))
+                .map_err(rerun_error)?
+        }
+    };
     rec.set_log_time_enabled(false);
     Ok(rec)
 }

@@ -222,17 +222,20 @@ fn the_demo_replays_the_embedded_recording_through_the_shipped_model() {
 
 /// What rerun-sdk's RrdReader finds in a recording (tests/clients/rrd_facts.py).
 fn rrd_facts(python: &Path, rrd: &Path) -> Value {
+    try_rrd_facts(python, rrd).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// [`rrd_facts`], or why the client could not read the file.
+fn try_rrd_facts(python: &Path, rrd: &Path) -> Result<Value, String> {
     let output = Command::new(python)
         .arg(script("rrd_facts.py"))
         .arg(rrd)
         .output()
-        .unwrap();
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    serde_json::from_slice(&output.stdout).unwrap()
+        .map_err(|e| e.to_string())?;
+    if !output.status.success() {
+        return Err(String::from_utf8_lossy(&output.stderr).into_owned());
+    }
+    serde_json::from_slice(&output.stdout).map_err(|e| e.to_string())
 }
 
 #[test]
@@ -321,4 +324,110 @@ fn recordings_open_right_labels_shown_stale_predictions_cleared_ids_distinct() {
             .unwrap()
             .starts_with("triage-3d-a-")
     );
+}
+
+#[test]
+fn connect_to_nothing_is_a_clear_error_within_seconds_with_no_file() {
+    let (model, mcap, _) = fixtures();
+    let dir = tempfile::tempdir().unwrap();
+    let rrd = dir.path().join("live.rrd");
+    let started = std::time::Instant::now();
+    let stderr = run_err(&[
+        "replay",
+        mcap.to_str().unwrap(),
+        "--model",
+        model.to_str().unwrap(),
+        "-o",
+        rrd.to_str().unwrap(),
+        "--connect",
+        "rerun+http://127.0.0.1:9/proxy",
+    ]);
+    assert!(started.elapsed() < std::time::Duration::from_secs(5));
+    assert!(
+        stderr.contains("no Rerun viewer answers at rerun+http://127.0.0.1:9/proxy"),
+        "{stderr}"
+    );
+    assert!(
+        std::fs::read_dir(dir.path()).unwrap().next().is_none(),
+        "partial output"
+    );
+}
+
+#[test]
+fn a_replay_streams_live_to_a_running_viewer_and_writes_its_file() {
+    let Some(python) = python() else { return };
+    let (model, mcap, _) = fixtures();
+    let dir = tempfile::tempdir().unwrap();
+    // A free port, then rerun's own gRPC server on it, saving what it receives.
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let received = dir.path().join("received.rrd");
+    // The viewer binary itself (the `rerun` script starts it as a child of its own, which
+    // killing the script would leave running).
+    let binary = Command::new(&python)
+        .args([
+            "-c",
+            "import os, rerun_cli; print(os.path.join(os.path.dirname(rerun_cli.__file__), 'rerun'))",
+        ])
+        .output()
+        .unwrap();
+    let binary = PathBuf::from(String::from_utf8_lossy(&binary.stdout).trim());
+    let mut server = Command::new(&binary)
+        .args(["--port", &port.to_string(), "--save"])
+        .arg(&received)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("the rerun binary starts");
+    let stop = |server: &mut std::process::Child| {
+        let _ = server.kill();
+        let _ = server.wait();
+    };
+    let ready = (0..100).any(|_| {
+        std::thread::sleep(std::time::Duration::from_millis(100));
+        std::net::TcpStream::connect(("127.0.0.1", port)).is_ok()
+    });
+    if !ready {
+        stop(&mut server);
+        panic!("rerun's server did not listen on {port}");
+    }
+    let rrd = dir.path().join("file.rrd");
+    run_ok(&[
+        "replay",
+        mcap.to_str().unwrap(),
+        "--model",
+        model.to_str().unwrap(),
+        "-o",
+        rrd.to_str().unwrap(),
+        "--to-frame",
+        "800",
+        "--connect",
+        &format!("rerun+http://127.0.0.1:{port}/proxy"),
+    ]);
+    // The server saves the stream as it arrives: wait until it holds what the file holds.
+    let file = rrd_facts(&python, &rrd);
+    let mut live = Value::Null;
+    for _ in 0..40 {
+        std::thread::sleep(std::time::Duration::from_millis(250));
+        if let Ok(facts) = try_rrd_facts(&python, &received) {
+            live = facts;
+            if live["mean_frames"] == file["mean_frames"] {
+                break;
+            }
+        }
+    }
+    let _ = server.kill();
+    let _ = server.wait();
+    assert_eq!(
+        live["stores"], file["stores"],
+        "the same recording on both sinks"
+    );
+    assert_eq!(
+        live["mean_frames"], file["mean_frames"],
+        "every prediction reached the viewer"
+    );
+    assert!(!file["mean_frames"].as_array().unwrap().is_empty());
 }
