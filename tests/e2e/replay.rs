@@ -23,7 +23,8 @@ fn fixtures() -> &'static (PathBuf, PathBuf, tempfile::TempDir) {
     })
 }
 
-fn replay(out: &Path, extra: &[&str]) -> String {
+/// The arguments of a replay of the fixture recording through the fixture model into `out`.
+fn replay_args<'a>(out: &'a Path, extra: &[&'a str]) -> Vec<&'a str> {
     let (model, mcap, _) = fixtures();
     let mut args = vec![
         "replay",
@@ -34,7 +35,11 @@ fn replay(out: &Path, extra: &[&str]) -> String {
         out.to_str().unwrap(),
     ];
     args.extend_from_slice(extra);
-    run_ok(&args)
+    args
+}
+
+fn replay(out: &Path, extra: &[&str]) -> String {
+    run_ok(&replay_args(out, extra))
 }
 
 #[test]
@@ -328,20 +333,13 @@ fn recordings_open_right_labels_shown_stale_predictions_cleared_ids_distinct() {
 
 #[test]
 fn connect_to_nothing_is_a_clear_error_within_seconds_with_no_file() {
-    let (model, mcap, _) = fixtures();
     let dir = tempfile::tempdir().unwrap();
     let rrd = dir.path().join("live.rrd");
     let started = std::time::Instant::now();
-    let stderr = run_err(&[
-        "replay",
-        mcap.to_str().unwrap(),
-        "--model",
-        model.to_str().unwrap(),
-        "-o",
-        rrd.to_str().unwrap(),
-        "--connect",
-        "rerun+http://127.0.0.1:9/proxy",
-    ]);
+    let stderr = run_err(&replay_args(
+        &rrd,
+        &["--connect", "rerun+http://127.0.0.1:9/proxy"],
+    ));
     assert!(started.elapsed() < std::time::Duration::from_secs(5));
     assert!(
         stderr.contains("no Rerun viewer answers at rerun+http://127.0.0.1:9/proxy"),
@@ -356,7 +354,6 @@ fn connect_to_nothing_is_a_clear_error_within_seconds_with_no_file() {
 #[test]
 fn a_replay_streams_live_to_a_running_viewer_and_writes_its_file() {
     let Some(python) = python() else { return };
-    let (model, mcap, _) = fixtures();
     let dir = tempfile::tempdir().unwrap();
     // A free port, then rerun's own gRPC server on it, saving what it receives.
     let port = std::net::TcpListener::bind("127.0.0.1:0")
@@ -395,18 +392,8 @@ fn a_replay_streams_live_to_a_running_viewer_and_writes_its_file() {
         panic!("rerun's server did not listen on {port}");
     }
     let rrd = dir.path().join("file.rrd");
-    run_ok(&[
-        "replay",
-        mcap.to_str().unwrap(),
-        "--model",
-        model.to_str().unwrap(),
-        "-o",
-        rrd.to_str().unwrap(),
-        "--to-frame",
-        "800",
-        "--connect",
-        &format!("rerun+http://127.0.0.1:{port}/proxy"),
-    ]);
+    let url = format!("rerun+http://127.0.0.1:{port}/proxy");
+    replay(&rrd, &["--to-frame", "800", "--connect", &url]);
     // The server saves the stream as it arrives: wait until it holds what the file holds.
     let file = rrd_facts(&python, &rrd);
     let mut live = Value::Null;
