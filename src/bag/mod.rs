@@ -20,6 +20,11 @@ use std::path::PathBuf;
 pub use family::{FamilyInfo, export_family, family_info, is_family, write_family_mcap};
 pub use read::{Bag, BagInfo, ChannelInfo, FrameStream};
 pub use scene::{SITE_FRAME, UTM_FRAME};
+pub(crate) use scene::{
+    background_image, color as scene_color, encode_road_user_metadata, encode_road_users,
+    frame_transforms, ground_grid, site_scene, timestamp as scene_timestamp, yaw as scene_yaw,
+};
+pub(crate) use write::add_foxglove_channel;
 pub use write::{ConvertStats, write_mcap};
 
 /// roundview's lossless per-frame rows (`roundview.TrackFrame`).
@@ -30,11 +35,19 @@ pub const TRACKS_META_TOPIC: &str = "/round/tracks_meta";
 pub const ROAD_USERS_TOPIC: &str = "/scene/road_users";
 /// The site's zones and lanes, once at time 0 (`foxglove.SceneUpdate`).
 pub const SITE_TOPIC: &str = "/scene/site";
+/// Every road user's speed per frame, for the Plot panel (`roundview.RoadUserSpeeds`).
+pub const SPEEDS_TOPIC: &str = "/round/speeds";
+/// The predictions of a replay's review MCAP, per prediction frame (`foxglove.SceneUpdate`,
+/// one entity per ego; written by `replay -o x.mcap`).
+pub const PREDICTIONS_TOPIC: &str = "/prediction/scene";
 /// The vehicles' poses, per frame (`foxglove.PosesInFrame`).
 pub const POSES_TOPIC: &str = "/poses/vehicles";
 /// The background image for Foxglove's Image panel, once at time 0
 /// (`foxglove.CompressedImage`, PNG).
 pub const BACKGROUND_TOPIC: &str = "/map/background";
+/// The background image lying on the ground at its metric scale, once at time 0, for the 3D
+/// panel (`foxglove.Grid`, coloured cells).
+pub const GROUND_TOPIC: &str = "/map/ground";
 /// Every road user's WGS84 position per frame, for the Map panel (`foxglove.LocationFixes`).
 pub const LOCATION_FIXES_TOPIC: &str = "/map/location_fixes";
 /// The frame tree, once at time 0 (`foxglove.FrameTransforms`).

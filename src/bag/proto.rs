@@ -25,6 +25,10 @@
 //!   repeated string tracks_styles = 6; repeated uint64 cell_row = 7;
 //!   repeated uint32 cell_column = 8; repeated string cell_text = 9; bytes tracks_verbatim = 10;
 //! }
+//! // Every road user's speed at one frame, for Foxglove's Plot panel (derived from the
+//! // velocity columns; a list of objects that a message path filters by track id).
+//! message RoadUserSpeeds { uint32 frame = 1; repeated RoadUserSpeed road_users = 2; }
+//! message RoadUserSpeed { uint32 track_id = 1; float speed_mps = 2; }
 //! ```
 
 use prost::Message;
@@ -218,13 +222,18 @@ fn field(name: &str, number: i32, kind: Type, repeated: bool) -> FieldDescriptor
 }
 
 fn descriptor_set(message: DescriptorProto) -> Vec<u8> {
+    descriptor_set_of(vec![message])
+}
+
+/// A `FileDescriptorSet` of one file with `messages`, named after the first.
+fn descriptor_set_of(messages: Vec<DescriptorProto>) -> Vec<u8> {
     let file = FileDescriptorProto {
         name: Some(format!(
             "roundview/{}.proto",
-            message.name.clone().unwrap_or_default()
+            messages[0].name.clone().unwrap_or_default()
         )),
         package: Some("roundview".into()),
-        message_type: vec![message],
+        message_type: messages,
         syntax: Some("proto3".into()),
         ..Default::default()
     };
@@ -443,4 +452,70 @@ pub fn levelx_files_descriptor() -> Vec<u8> {
         ],
         ..Default::default()
     })
+}
+
+/// Schema name of [`RoadUserSpeeds`].
+pub const ROAD_USER_SPEEDS_SCHEMA: &str = "roundview.RoadUserSpeeds";
+
+/// Every road user's speed at one frame, for Foxglove's Plot panel: a list of objects, so
+/// that a message path picks one road user by its track id
+/// (`/round/speeds.road_users[:]{track_id==12}.speed_mps`). Derived from the velocity
+/// columns (the lossless values are in [`TrackFrame`]).
+#[derive(Clone, PartialEq, Message)]
+pub struct RoadUserSpeeds {
+    /// frame.
+    #[prost(uint32, tag = "1")]
+    pub frame: u32,
+    /// The road users at the frame.
+    #[prost(message, repeated, tag = "2")]
+    pub road_users: Vec<RoadUserSpeed>,
+}
+
+impl RoadUserSpeeds {
+    /// The speeds at `frame`, of the road users at `rows` of `recording`.
+    pub fn at(recording: &crate::round::Recording, frame: u32, rows: &[usize]) -> RoadUserSpeeds {
+        let t = &recording.tracks;
+        RoadUserSpeeds {
+            frame,
+            road_users: rows
+                .iter()
+                .map(|&r| RoadUserSpeed {
+                    track_id: t.track_id[r],
+                    speed_mps: t.vx_mps[r].hypot(t.vy_mps[r]) as f32,
+                })
+                .collect(),
+        }
+    }
+}
+
+/// One road user's speed.
+#[derive(Clone, PartialEq, Message)]
+pub struct RoadUserSpeed {
+    /// trackId.
+    #[prost(uint32, tag = "1")]
+    pub track_id: u32,
+    /// Speed (the norm of xVelocity, yVelocity), m/s.
+    #[prost(float, tag = "2")]
+    pub speed_mps: f32,
+}
+
+/// The `FileDescriptorSet` of [`RoadUserSpeeds`].
+pub fn road_user_speeds_descriptor() -> Vec<u8> {
+    let mut road_users = field("road_users", 2, Type::Message, true);
+    road_users.type_name = Some(".roundview.RoadUserSpeed".into());
+    descriptor_set_of(vec![
+        DescriptorProto {
+            name: Some("RoadUserSpeeds".into()),
+            field: vec![field("frame", 1, Type::Uint32, false), road_users],
+            ..Default::default()
+        },
+        DescriptorProto {
+            name: Some("RoadUserSpeed".into()),
+            field: vec![
+                field("track_id", 1, Type::Uint32, false),
+                field("speed_mps", 2, Type::Float, false),
+            ],
+            ..Default::default()
+        },
+    ])
 }

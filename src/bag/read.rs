@@ -65,9 +65,12 @@ impl Bag {
         let file = McapFile::open(path)?;
         let channel = |topic: &str| -> Result<u16, BagError> {
             file.channel(topic).ok_or_else(|| {
-                let why = match file.channel(super::LEVELX_ROWS_TOPIC) {
-                    Some(_) => "a recording of another levelX dataset (export and info read it; the method's commands are for rounD)",
-                    None => "not a recording written by `roundview convert`",
+                let why = if file.channel(super::LEVELX_ROWS_TOPIC).is_some() {
+                    "a recording of another levelX dataset (export and info read it; the method's commands are for rounD)"
+                } else if file.channel(super::PREDICTIONS_TOPIC).is_some() {
+                    "a replay's review MCAP (`replay -o x.mcap`), for Foxglove; replay, triage and info read the MCAP that `convert` writes"
+                } else {
+                    "not a recording written by `roundview convert`"
                 };
                 BagError::content(path, format!("no channel {topic}: {why}"))
             })

@@ -8,7 +8,7 @@ use foxglove::schemas::{
     line_primitive,
 };
 
-use crate::round::Recording;
+use crate::round::{Recording, RecordingMeta};
 use crate::site::Site;
 use crate::style::{Rgb, class_color, class_height_m, location_color};
 
@@ -498,20 +498,118 @@ pub fn encode_location_fixes(
 
 /// The frame tree: `map` (the recording's local frame) the root, UTM its child, whose
 /// origin lies at minus the recording's UTM origin.
-pub fn frame_transforms(recording: &Recording) -> FrameTransforms {
+pub fn frame_transforms(meta: &RecordingMeta) -> FrameTransforms {
     FrameTransforms {
         transforms: vec![FrameTransform {
             timestamp: Some(timestamp(0)),
             parent_frame_id: SITE_FRAME.into(),
             child_frame_id: UTM_FRAME.into(),
             translation: Some(Vector3 {
-                x: -recording.meta.x_utm_origin_m,
-                y: -recording.meta.y_utm_origin_m,
+                x: -meta.x_utm_origin_m,
+                y: -meta.y_utm_origin_m,
                 z: 0.0,
             }),
             rotation: Some(yaw(0.0)),
         }],
     }
+}
+
+/// The background image for the Image panel (PNG, in the site frame).
+pub fn background_image(png: &[u8]) -> foxglove::schemas::CompressedImage {
+    foxglove::schemas::CompressedImage {
+        timestamp: Some(timestamp(0)),
+        frame_id: SITE_FRAME.into(),
+        data: png.to_vec().into(),
+        format: "png".into(),
+    }
+}
+
+/// Pixels of the background averaged into one cell of the ground grid (per side).
+const GROUND_CELL_PX: usize = 2;
+
+/// The background image lying on the ground at its metric scale, for the 3D panel: a
+/// `foxglove.Grid` whose cells hold the image's colours (the `red`, `green`, `blue` and
+/// `alpha` UINT8 fields the 3D panel colours a grid by), each cell the mean of
+/// [`GROUND_CELL_PX`]^2 pixels. A grid rather than a textured model: it is one of Foxglove's
+/// own schemas, needs no glTF file built around the image, and a reader can decode its cells
+/// without a renderer. The image's top-left corner is the site frame's origin and its rows
+/// run towards -y, so the grid starts at the bottom-left corner and its rows run up.
+pub fn ground_grid(png: &[u8], meters_per_px: f64) -> Result<foxglove::schemas::Grid, String> {
+    use foxglove::schemas::{Grid, PackedElementField, Vector2, packed_element_field::NumericType};
+    let mut decoder = png::Decoder::new(std::io::Cursor::new(png));
+    decoder.set_transformations(png::Transformations::normalize_to_color8());
+    let mut reader = decoder
+        .read_info()
+        .map_err(|e| format!("the background is not a readable PNG: {e}"))?;
+    let mut pixels = vec![
+        0;
+        reader
+            .output_buffer_size()
+            .ok_or("the background is too large")?
+    ];
+    let info = reader
+        .next_frame(&mut pixels)
+        .map_err(|e| format!("the background is not a readable PNG: {e}"))?;
+    let (width, height) = (info.width as usize, info.height as usize);
+    let channels = info.color_type.samples();
+    let rgba = |x: usize, y: usize| -> [u32; 4] {
+        let p = &pixels[y * info.line_size + x * channels..][..channels];
+        match channels {
+            1 => [p[0].into(), p[0].into(), p[0].into(), 255],
+            2 => [p[0].into(), p[0].into(), p[0].into(), p[1].into()],
+            3 => [p[0].into(), p[1].into(), p[2].into(), 255],
+            _ => [p[0].into(), p[1].into(), p[2].into(), p[3].into()],
+        }
+    };
+    let (columns, rows) = (width / GROUND_CELL_PX, height / GROUND_CELL_PX);
+    let mut data = Vec::with_capacity(columns * rows * 4);
+    for row in (0..rows).rev() {
+        for column in 0..columns {
+            let mut sum = [0u32; 4];
+            for dy in 0..GROUND_CELL_PX {
+                for dx in 0..GROUND_CELL_PX {
+                    let p = rgba(column * GROUND_CELL_PX + dx, row * GROUND_CELL_PX + dy);
+                    for c in 0..4 {
+                        sum[c] += p[c];
+                    }
+                }
+            }
+            let n = (GROUND_CELL_PX * GROUND_CELL_PX) as u32;
+            data.extend(sum.map(|v| ((v + n / 2) / n) as u8));
+        }
+    }
+    let cell_m = meters_per_px * GROUND_CELL_PX as f64;
+    let field = |name: &str, offset: u32| PackedElementField {
+        name: name.into(),
+        offset,
+        r#type: NumericType::Uint8 as i32,
+    };
+    Ok(Grid {
+        timestamp: Some(timestamp(0)),
+        frame_id: SITE_FRAME.into(),
+        pose: Some(Pose {
+            position: Some(Vector3 {
+                x: 0.0,
+                y: -(rows as f64) * cell_m,
+                z: 0.0,
+            }),
+            orientation: Some(yaw(0.0)),
+        }),
+        column_count: columns as u32,
+        cell_size: Some(Vector2 {
+            x: cell_m,
+            y: cell_m,
+        }),
+        row_stride: (columns * 4) as u32,
+        cell_stride: 4,
+        fields: vec![
+            field("red", 0),
+            field("green", 1),
+            field("blue", 2),
+            field("alpha", 3),
+        ],
+        data: data.into(),
+    })
 }
 
 #[cfg(test)]

@@ -29,6 +29,7 @@ pub struct ConvertStats {
 
 struct Channels {
     tracks: u16,
+    speeds: u16,
     tracks_meta: u16,
     road_users: u16,
     site: Option<u16>,
@@ -36,6 +37,7 @@ struct Channels {
     tf: u16,
     spelling: Option<u16>,
     background: u16,
+    ground: u16,
     location_fixes: u16,
 }
 
@@ -46,7 +48,7 @@ fn mcap_error(path: &Path) -> impl Fn(mcap::McapError) -> BagError + '_ {
     }
 }
 
-fn add_foxglove_channel<T: Encode, W: std::io::Write + std::io::Seek>(
+pub(crate) fn add_foxglove_channel<T: Encode, W: std::io::Write + std::io::Seek>(
     writer: &mut Writer<W>,
     topic: &str,
     latched: bool,
@@ -83,10 +85,21 @@ fn add_channels<W: std::io::Write + std::io::Seek>(
         "protobuf",
         &proto::tracks_meta_descriptor(),
     )?;
+    let speeds_schema = writer.add_schema(
+        proto::ROAD_USER_SPEEDS_SCHEMA,
+        "protobuf",
+        &proto::road_user_speeds_descriptor(),
+    )?;
     Ok(Channels {
         tracks: writer.add_channel(
             tracks_schema,
             super::TRACKS_TOPIC,
+            "protobuf",
+            &channel_metadata(false),
+        )?,
+        speeds: writer.add_channel(
+            speeds_schema,
+            super::SPEEDS_TOPIC,
             "protobuf",
             &channel_metadata(false),
         )?,
@@ -127,6 +140,11 @@ fn add_channels<W: std::io::Write + std::io::Seek>(
         background: add_foxglove_channel::<foxglove::schemas::CompressedImage, _>(
             writer,
             super::BACKGROUND_TOPIC,
+            true,
+        )?,
+        ground: add_foxglove_channel::<foxglove::schemas::Grid, _>(
+            writer,
+            super::GROUND_TOPIC,
             true,
         )?,
         spelling: match with_spelling {
@@ -202,6 +220,7 @@ struct EncodedFrame {
 #[derive(Clone, Copy)]
 struct FrameChannels {
     tracks: u16,
+    speeds: u16,
     road_users: u16,
     poses: u16,
     location_fixes: u16,
@@ -233,8 +252,10 @@ fn encode_frame(
         &scene::vehicle_poses(recording, rows, nanos),
         &mut pose_bytes,
     )?;
+    let speeds = proto::RoadUserSpeeds::at(recording, frame, rows);
     let mut messages = vec![
         (channels.tracks, track_bytes),
+        (channels.speeds, speeds.encode_to_vec()),
         (channels.road_users, scene_bytes),
         (channels.poses, pose_bytes),
     ];
@@ -408,17 +429,20 @@ fn write_to(
         (None, true) => None,
     };
     if let Some(png) = image {
-        let message = foxglove::schemas::CompressedImage {
-            timestamp: Some(scene::timestamp(0)),
-            frame_id: scene::SITE_FRAME.into(),
-            data: png.to_vec().into(),
-            format: "png".into(),
-        };
-        encode(&message, &mut buffer).map_err(|e| encode_error("the background image", e))?;
+        encode(&scene::background_image(png), &mut buffer)
+            .map_err(|e| encode_error("the background image", e))?;
         sink.put(&mut writer, channels.background, 0, &buffer)
             .map_err(&fail)?;
+        let grid = scene::ground_grid(
+            png,
+            recording.meta.ortho_px_to_meter * crate::round::ROUND_BACKGROUND_DOWNSCALE,
+        )
+        .map_err(|e| BagError::content(path, e))?;
+        encode(&grid, &mut buffer).map_err(|e| encode_error("the ground grid", e))?;
+        sink.put(&mut writer, channels.ground, 0, &buffer)
+            .map_err(&fail)?;
     }
-    encode(&scene::frame_transforms(recording), &mut buffer)
+    encode(&scene::frame_transforms(&recording.meta), &mut buffer)
         .map_err(|e| encode_error("the frame tree", e))?;
     sink.put(&mut writer, channels.tf, 0, &buffer)
         .map_err(&fail)?;
@@ -435,6 +459,7 @@ fn write_to(
         let rows = &rows;
         let channel_ids = FrameChannels {
             tracks: channels.tracks,
+            speeds: channels.speeds,
             road_users: channels.road_users,
             poses: channels.poses,
             location_fixes: channels.location_fixes,

@@ -11,6 +11,7 @@ import sys
 
 from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+from foxglove_schemas_protobuf.Grid_pb2 import Grid
 from foxglove_schemas_protobuf.LocationFixes_pb2 import LocationFixes
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from mcap.reader import make_reader
@@ -33,6 +34,9 @@ image_format = None
 image_is_png = False
 fixes = 0
 fix_positions = []
+grid = None
+speed_mismatches = 0
+last_speeds = {}
 with open(sys.argv[1], "rb") as f:
     reader = make_reader(f, decoder_factories=[DecoderFactory()], validate_crcs=True)
     summary = reader.get_summary()
@@ -54,6 +58,14 @@ with open(sys.argv[1], "rb") as f:
                     "x_center": list(proto.x_center)[:3],
                 }
             last_positions = {t: (x, y) for t, x, y in zip(proto.track_id, proto.x_center, proto.y_center)}
+            last_speeds = {t: math.hypot(vx, vy) for t, vx, vy in zip(proto.track_id, proto.x_velocity, proto.y_velocity)}
+        elif channel.topic == "/round/speeds":
+            seen_ids = [u.track_id for u in proto.road_users]
+            if sorted(seen_ids) != sorted(last_speeds):
+                speed_mismatches += 1
+            for user in proto.road_users:
+                if abs(user.speed_mps - last_speeds.get(user.track_id, -1.0)) > 1e-4 * max(1.0, user.speed_mps):
+                    speed_mismatches += 1
         elif channel.topic == "/round/tracks_meta":
             tracks_meta = {"tracks": len(proto.track_id), "classes": sorted(set(proto.classes if hasattr(proto, "classes") else getattr(proto, "class")))}
         elif channel.topic == "/levelx/files":
@@ -78,6 +90,17 @@ with open(sys.argv[1], "rb") as f:
             image = CompressedImage.FromString(message.data)
             image_format = image.format
             image_is_png = image.data[:8] == b"\x89PNG\r\n\x1a\n"
+        elif channel.topic == "/map/ground":
+            g = Grid.FromString(message.data)
+            grid_rows = len(g.data) // g.row_stride
+            grid = {
+                "frame_id": g.frame_id,
+                "width_m": g.column_count * g.cell_size.x,
+                "height_m": grid_rows * g.cell_size.y,
+                "origin": [g.pose.position.x, g.pose.position.y],
+                "fields": sorted(f.name for f in g.fields),
+                "complete": len(g.data) == grid_rows * g.row_stride and g.row_stride == g.column_count * g.cell_stride,
+            }
         elif channel.topic == "/scene/road_users":
             scene = SceneUpdate.FromString(message.data)
             scene_entities += len(scene.entities)
@@ -120,6 +143,8 @@ print(json.dumps({
     "entity_frames": sorted(entity_frames),
     "image_format": image_format,
     "image_is_png": image_is_png,
+    "grid": grid,
+    "speed_mismatches": speed_mismatches,
     "levelx_columns": levelx_header,
     "levelx_rows": levelx_rows,
     "levelx_bad_lines": levelx_bad_lines,

@@ -134,7 +134,11 @@ fn python_mcap_reads_and_decodes_every_message() {
     assert_eq!(seen["counts"]["/tf"], 1);
     assert_eq!(seen["counts"]["/map/background"], 1);
     assert_eq!(seen["counts"]["/map/location_fixes"], 4501);
-    assert_eq!(seen["decoded"], 4 * 4501 + 4);
+    assert_eq!(seen["counts"]["/map/ground"], 1);
+    assert_eq!(seen["counts"]["/round/speeds"], 4501);
+    assert_eq!(seen["decoded"], 5 * 4501 + 5);
+    // One road user's speed per object, as the velocity columns give it.
+    assert_eq!(seen["speed_mismatches"], 0);
     // The Map panel shows the traffic where the recording says it is.
     assert_eq!(seen["location_fixes"], embedded_recording().tracks.len());
     let far = seen["farthest_fix_m"].as_f64().expect("fixes decoded");
@@ -148,7 +152,27 @@ fn python_mcap_reads_and_decodes_every_message() {
     );
     assert_eq!(seen["image_format"], "png");
     assert_eq!(seen["image_is_png"], true);
+    // The background lies on the ground at its metric scale, top-left corner at the origin.
     let recording = embedded_recording();
+    let grid = &seen["grid"];
+    assert_eq!(grid["frame_id"], "map");
+    assert_eq!(grid["complete"], true);
+    assert_eq!(
+        grid["fields"],
+        serde_json::json!(["alpha", "blue", "green", "red"])
+    );
+    let m_per_px = recording.meta.ortho_px_to_meter * roundview::round::ROUND_BACKGROUND_DOWNSCALE;
+    let (width_px, height_px) = png_size(&recording.background_png);
+    for (key, px) in [("width_m", width_px), ("height_m", height_px)] {
+        let metres = grid[key].as_f64().unwrap();
+        assert!(
+            (metres - px as f64 * m_per_px).abs() <= 2.0 * m_per_px,
+            "{key}: {metres} m for {px} px"
+        );
+    }
+    assert!(
+        (grid["origin"][1].as_f64().unwrap() + grid["height_m"].as_f64().unwrap()).abs() < 1e-6
+    );
     assert_eq!(seen["rows"], recording.tracks.len());
     assert_eq!(seen["scene_entities"], recording.tracks.len());
     assert_eq!(seen["scene_mismatches"], 0);
@@ -224,6 +248,10 @@ fn rerun_checks_the_file_and_turns_the_poses_into_rerun_data() {
     let stats = String::from_utf8_lossy(&stats.stdout);
     assert!(stats.contains("/poses/vehicles"), "{stats}");
     assert!(stats.contains("InstancePoses3D:translations"), "{stats}");
+    // The location fixes arrive as geo positions (the Map view's), the ground as a grid.
+    assert!(stats.contains("/map/location_fixes"), "{stats}");
+    assert!(stats.contains("GeoPoints:positions"), "{stats}");
+    assert!(stats.contains("/map/ground"), "{stats}");
 }
 
 #[test]
@@ -388,4 +416,10 @@ fn an_mcap_without_roundviews_channels_is_rejected() {
         dir.path().join("o").to_str().unwrap(),
     ]);
     assert!(stderr.contains("other.mcap"), "{stderr}");
+}
+
+/// Width and height of a PNG, from its IHDR chunk.
+fn png_size(png: &[u8]) -> (u32, u32) {
+    let be = |at: usize| u32::from_be_bytes(png[at..at + 4].try_into().unwrap());
+    (be(16), be(20))
 }
