@@ -56,7 +56,10 @@ pub fn run(args: DemoArgs, progress: bool) -> anyhow::Result<()> {
             live: args.live.live(),
             ..ReplayOptions::default()
         },
-        &args.out.join("demo.rrd"),
+        &crate::replay::ReplayOutputs {
+            rrd: Some(args.out.join("demo.rrd")),
+            mcap: Some(args.out.join("review.mcap")),
+        },
         progress,
     )?;
     super::triage::run_triage(

@@ -9,7 +9,7 @@ use clap::Args;
 use crate::bag::Bag;
 use crate::metrics::table;
 use crate::model::{Baseline, Predictor};
-use crate::replay::{ReplayOptions, ReplayReport, replay};
+use crate::replay::{ReplayOptions, ReplayOutputs, ReplayReport, replay};
 
 /// Arguments of `roundview replay`.
 #[derive(Debug, Args)]
@@ -20,10 +20,15 @@ pub struct ReplayArgs {
     /// A model directory (default: the shipped 3D-A model).
     #[arg(long)]
     pub model: Option<PathBuf>,
-    /// The Rerun recording to write (the figures go beside it as .json); for several
-    /// recordings a folder, written as XX.rrd.
+    /// What to write: a Rerun recording (`x.rrd`), a review MCAP for Foxglove (`x.mcap`),
+    /// or, for several recordings, a folder (written as XX.rrd). The figures go beside it
+    /// as .json.
     #[arg(long, short)]
     pub output: PathBuf,
+    /// Also write the review MCAP (the scene and the predictions for Foxglove): to FILE, or
+    /// without one beside the .rrd (XX.mcap in a folder).
+    #[arg(long, num_args = 0..=1, value_name = "FILE")]
+    pub mcap: Option<Option<PathBuf>>,
     /// First frame.
     #[arg(long)]
     pub from_frame: Option<u32>,
@@ -64,7 +69,21 @@ pub fn run(args: ReplayArgs, progress: bool) -> anyhow::Result<()> {
     let predictor = Predictor::load(&model)
         .with_context(|| format!("failed to load the model {}", model.display()))?;
     let paths = super::triage::mcap_files(&args.inputs)?;
-    let several = paths.len() > 1 || args.output.extension().is_none_or(|e| e != "rrd");
+    let target = output_target(&args.output)?;
+    let several = paths.len() > 1 || target == Target::Folder;
+    if several && matches!(args.mcap, Some(Some(_))) {
+        anyhow::bail!(
+            "--mcap FILE names one file, but {} recordings are replayed into a folder: pass --mcap without a file to write XX.mcap beside each XX.rrd",
+            paths.len()
+        );
+    }
+    if several && target != Target::Folder {
+        anyhow::bail!(
+            "{} recordings are replayed, but -o {} names one file: pass a folder",
+            paths.len(),
+            args.output.display()
+        );
+    }
     let bags = paths
         .iter()
         .map(|p| Bag::open(p).with_context(|| format!("failed to open {}", p.display())))
@@ -90,22 +109,66 @@ pub fn run(args: ReplayArgs, progress: bool) -> anyhow::Result<()> {
         bags
     };
     for bag in &bags {
-        let output = match several {
-            true => args
-                .output
-                .join(format!("{:02}.rrd", bag.recording_meta().recording_id)),
-            false => args.output.clone(),
+        let outputs = match target {
+            Target::Folder => {
+                let rrd = args
+                    .output
+                    .join(format!("{:02}.rrd", bag.recording_meta().recording_id));
+                ReplayOutputs {
+                    mcap: args.mcap.as_ref().map(|_| rrd.with_extension("mcap")),
+                    rrd: Some(rrd),
+                }
+            }
+            Target::Rrd => ReplayOutputs {
+                mcap: args.mcap.as_ref().map(|file| {
+                    file.clone()
+                        .unwrap_or_else(|| args.output.with_extension("mcap"))
+                }),
+                rrd: Some(args.output.clone()),
+            },
+            Target::Mcap => ReplayOutputs {
+                rrd: None,
+                mcap: Some(args.output.clone()),
+            },
         };
-        replay_one(&args, bag, &predictor, &output, progress)?;
+        replay_one(&args, bag, &predictor, &outputs, progress)?;
     }
     Ok(())
+}
+
+/// What `-o` names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Target {
+    /// A Rerun recording.
+    Rrd,
+    /// A review MCAP.
+    Mcap,
+    /// A folder of them (one per recording).
+    Folder,
+}
+
+/// What `-o PATH` names, from its extension: `.rrd`, `.mcap`, or a folder (an existing one,
+/// or a name without an extension); anything else is an error.
+fn output_target(path: &Path) -> anyhow::Result<Target> {
+    if path.is_dir() {
+        return Ok(Target::Folder);
+    }
+    match path.extension().map(|e| e.to_string_lossy().to_lowercase()) {
+        None => Ok(Target::Folder),
+        Some(e) if e == "rrd" => Ok(Target::Rrd),
+        Some(e) if e == "mcap" => Ok(Target::Mcap),
+        Some(e) => anyhow::bail!(
+            "-o {}: unknown output extension .{e}: expected .rrd (a Rerun recording), .mcap (a review MCAP for Foxglove) or a folder",
+            path.display()
+        ),
+    }
 }
 
 fn replay_one(
     args: &ReplayArgs,
     bag: &Bag,
     predictor: &Predictor,
-    output: &Path,
+    outputs: &ReplayOutputs,
     progress: bool,
 ) -> anyhow::Result<()> {
     let rate = bag.recording_meta().frame_rate_hz;
@@ -124,16 +187,17 @@ fn replay_one(
         live: args.live.live(),
         ..ReplayOptions::default()
     };
-    run_replay(bag, predictor, &options, output, progress)?;
+    run_replay(bag, predictor, &options, outputs, progress)?;
     Ok(())
 }
 
-/// Replays, writes the JSON figures beside the .rrd and prints the table.
+/// Replays, writes the JSON figures beside the .rrd (or the review MCAP) and prints the
+/// table.
 pub fn run_replay(
     bag: &Bag,
     predictor: &Predictor,
     options: &ReplayOptions,
-    output: &Path,
+    outputs: &ReplayOutputs,
     progress: bool,
 ) -> anyhow::Result<ReplayReport> {
     let meta = bag.recording_meta();
@@ -151,11 +215,21 @@ pub fn run_replay(
     let started = Instant::now();
     let bar = super::progress_bar(progress, "replaying");
     let mut report_progress = super::report_to(&bar);
-    let report = replay(bag, &site, predictor, options, output, &mut report_progress)
-        .with_context(|| format!("failed to replay {}", bag.path().display()))?;
+    let report = replay(
+        bag,
+        &site,
+        predictor,
+        options,
+        outputs,
+        &mut report_progress,
+    )
+    .with_context(|| format!("failed to replay {}", bag.path().display()))?;
     if let Some(bar) = &bar {
         bar.finish_and_clear();
     }
+    let Some(output) = outputs.rrd.as_ref().or(outputs.mcap.as_ref()) else {
+        anyhow::bail!("a replay needs an output");
+    };
     let json_path = output.with_extension("json");
     let json = serde_json::json!({
         "recording_id": report.recording_id,
@@ -172,8 +246,27 @@ pub fn run_replay(
     let seconds =
         f64::from(report.frames.1 - report.frames.0 + 1) / bag.recording_meta().frame_rate_hz;
     let elapsed = started.elapsed().as_secs_f64();
+    let mut wrote: Vec<String> = [outputs.rrd.as_ref(), outputs.mcap.as_ref()]
+        .into_iter()
+        .flatten()
+        .map(|p| super::shown(p).display().to_string())
+        .collect();
+    wrote.push(super::shown(&json_path).display().to_string());
+    let mut open = String::new();
+    if let Some(rrd) = &outputs.rrd {
+        open.push_str(&format!(
+            "open it with: rerun {}\n",
+            super::shown(rrd).display()
+        ));
+    }
+    if let Some(mcap) = &outputs.mcap {
+        open.push_str(&format!(
+            "open {} in Foxglove with the layout assets/foxglove/roundview-layout.json\n",
+            super::shown(mcap).display()
+        ));
+    }
     super::print(&format!(
-        "replayed recording {:02}, frames {}..={} ({:.0} s of traffic) in {:.1} s ({:.1}x real time): {} predictions\n{}wrote {} and {}\nopen it with: rerun {}\n",
+        "replayed recording {:02}, frames {}..={} ({:.0} s of traffic) in {:.1} s ({:.1}x real time): {} predictions\n{}wrote {}\n{open}",
         report.recording_id,
         report.frames.0,
         report.frames.1,
@@ -182,9 +275,7 @@ pub fn run_replay(
         seconds / elapsed.max(1e-9),
         report.predictions,
         table(&report.figures),
-        super::shown(output).display(),
-        super::shown(&json_path).display(),
-        super::shown(output).display()
+        wrote.join(", "),
     ))?;
     Ok(report)
 }

@@ -1,12 +1,14 @@
 //! Drawing a replay: the road users of a frame with their histories, and the predictions of
 //! a frame (mixture mean, truth, the most probable modes with their anchors and 1- and
-//! 2-sigma ellipses at 1..4 s, the baseline).
+//! 2-sigma ellipses at 1..4 s, the baseline), gathered per ego in the site frame so that the
+//! Rerun recording and the review MCAP draw the same strokes.
 
 use super::case::Measured;
 use crate::dataset::SampleSet;
 use crate::metrics::Figures;
 use crate::model::{Prediction, Predictor};
 use crate::round::Recording;
+use crate::style::Rgb;
 use crate::viz::{self, AgentBox, VizError};
 
 fn world(pose: [f64; 3], p: [f32; 3]) -> [f64; 2] {
@@ -16,20 +18,85 @@ fn world(pose: [f64; 3], p: [f32; 3]) -> [f64; 2] {
 /// Steps (0-based) whose ellipses are drawn: 1, 2, 3 and 4 s at 0.16 s per step.
 const ELLIPSE_STEPS: [usize; 4] = [5, 11, 18, 24];
 
-/// The predictions of one frame, gathered to be logged as one batch per entity.
+/// How one kind of stroke looks: colour, opacity and half width.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Pen {
+    /// Colour.
+    pub rgb: Rgb,
+    /// Opacity, 0..=255.
+    pub alpha: u8,
+    /// Half the line width, m.
+    pub radius_m: f32,
+}
+
+/// The mixture mean.
+pub(crate) const MEAN_PEN: Pen = Pen {
+    rgb: [255, 255, 255],
+    alpha: 255,
+    radius_m: 0.22,
+};
+/// The true future.
+pub(crate) const TRUTH_PEN: Pen = Pen {
+    rgb: [20, 20, 20],
+    alpha: 110,
+    radius_m: 0.15,
+};
+/// The baseline's prediction.
+pub(crate) const BASELINE_PEN: Pen = Pen {
+    rgb: [200, 200, 200],
+    alpha: 90,
+    radius_m: 0.08,
+};
+/// The anchors of the drawn modes.
+pub(crate) const ANCHOR_PEN: Pen = Pen {
+    rgb: [120, 120, 120],
+    alpha: 70,
+    radius_m: 0.06,
+};
+/// Half width of a mode's mean, m (its colour is its location class's).
+pub(crate) const MODE_RADIUS_M: f32 = 0.14;
+/// Half width of an ellipse, m.
+pub(crate) const ELLIPSE_RADIUS_M: f32 = 0.05;
+
+/// One drawn mode of a prediction.
+#[derive(Debug, Clone)]
+pub(crate) struct DrawnMode {
+    /// Mode index k (acceleration * locations + location - 1).
+    pub k: usize,
+    /// Its probability.
+    pub probability: f32,
+    /// Its location class's colour and its opacity (from the probability).
+    pub pen: Pen,
+    /// Its mean from the pose at t, site frame.
+    pub path: Vec<[f64; 2]>,
+    /// Its anchor from the pose at t, site frame (anchor models).
+    pub anchor: Option<Vec<[f64; 2]>>,
+    /// The 1- and 2-sigma ellipses at 1, 2, 3 and 4 s (closed polylines), with their pens.
+    pub ellipses: Vec<(Vec<[f64; 2]>, Pen)>,
+}
+
+/// What one ego's prediction draws.
+#[derive(Debug, Clone)]
+pub(crate) struct EgoDrawing {
+    /// The ego.
+    pub track_id: u32,
+    /// The mixture mean from the pose at t.
+    pub mean: Vec<[f64; 2]>,
+    /// The true future from the pose at t (as far as it is known).
+    pub truth: Vec<[f64; 2]>,
+    /// The baseline's prediction from the pose at t.
+    pub baseline: Vec<[f64; 2]>,
+    /// The most probable modes, most probable first.
+    pub modes: Vec<DrawnMode>,
+    /// Every mode's probability (k = acceleration * locations + location - 1).
+    pub probabilities: Vec<f32>,
+}
+
+/// The predictions of one frame, one [`EgoDrawing`] per ego.
 #[derive(Default)]
 pub(crate) struct Drawing {
-    means: Vec<Vec<[f64; 2]>>,
-    truths: Vec<Vec<[f64; 2]>>,
-    baselines: Vec<Vec<[f64; 2]>>,
-    modes: Vec<Vec<[f64; 2]>>,
-    mode_colors: Vec<rerun::Color>,
-    mode_labels: Vec<String>,
-    anchors: Vec<Vec<[f64; 2]>>,
-    ellipses: Vec<Vec<[f64; 2]>>,
-    ellipse_colors: Vec<rerun::Color>,
-    /// The maneuver probabilities of the lowest track id predicted this frame.
-    focus: Option<(u32, Vec<f32>)>,
+    /// The egos predicted at the frame, in the order they were added.
+    pub egos: Vec<EgoDrawing>,
 }
 
 impl Drawing {
@@ -57,110 +124,146 @@ impl Drawing {
                 .collect()
         };
         let valid = measured.mask.iter().take_while(|&&m| m > 0.5).count();
-        let mean = path(&measured.mixture, steps);
-        let truth = path(&measured.truth, valid);
-        self.means.push(mean.clone());
-        self.truths.push(truth.clone());
-        self.baselines.push(path(&measured.baseline, steps));
         let probabilities = prediction.probabilities(b);
-        if prediction.modes > 1 && self.focus.as_ref().is_none_or(|(t, _)| meta.track_id < *t) {
-            self.focus = Some((meta.track_id, probabilities.to_vec()));
-        }
         let mut order: Vec<usize> = (0..prediction.modes).collect();
         order.sort_by(|x, y| probabilities[*y].total_cmp(&probabilities[*x]));
-        for &m in order.iter().take(modes.max(1)) {
-            let p = probabilities[m];
-            let alpha = (60.0 + 195.0 * f64::from(p).sqrt()).min(255.0) as u8;
-            let rgb = crate::style::location_color(Some((m % locations) as u8 + 1));
-            self.modes.push(path(&measured.all_modes[m], steps));
-            self.mode_colors.push(viz::color(rgb, alpha));
-            self.mode_labels.push(format!("{} p={p:.2}", meta.track_id));
-            if let Some(a) = &predictor.anchors {
-                self.anchors.push(path(&a.trajectories[m], steps));
-            }
-            for &s in &ELLIPSE_STEPS {
-                let s = s.min(steps - 1);
-                let d = prediction.dims;
-                let base = ((b * prediction.modes + m) * steps + s) * d;
-                let (sx, sy) = (
-                    f64::from(prediction.sigma[base]),
-                    f64::from(prediction.sigma[base + 1]),
-                );
-                let r = f64::from(prediction.rho[(b * prediction.modes + m) * steps + s]);
-                let centre = world(pose, measured.all_modes[m][s]);
-                for sigmas in [1.0, 2.0] {
-                    self.ellipses
-                        .push(viz::ellipse(centre, sx * sx, r * sx * sy, sy * sy, sigmas));
-                    self.ellipse_colors.push(viz::color(
-                        rgb,
-                        if sigmas == 1.0 { alpha } else { alpha / 2 },
-                    ));
+        let drawn = order
+            .iter()
+            .take(modes.max(1))
+            .map(|&m| {
+                let p = probabilities[m];
+                let alpha = (60.0 + 195.0 * f64::from(p).sqrt()).min(255.0) as u8;
+                let rgb = crate::style::location_color(Some((m % locations) as u8 + 1));
+                let pen = Pen {
+                    rgb,
+                    alpha,
+                    radius_m: MODE_RADIUS_M,
+                };
+                let mut ellipses = Vec::with_capacity(2 * ELLIPSE_STEPS.len());
+                for &s in &ELLIPSE_STEPS {
+                    let s = s.min(steps - 1);
+                    let d = prediction.dims;
+                    let base = ((b * prediction.modes + m) * steps + s) * d;
+                    let (sx, sy) = (
+                        f64::from(prediction.sigma[base]),
+                        f64::from(prediction.sigma[base + 1]),
+                    );
+                    let r = f64::from(prediction.rho[(b * prediction.modes + m) * steps + s]);
+                    let centre = world(pose, measured.all_modes[m][s]);
+                    for sigmas in [1.0, 2.0] {
+                        let alpha = if sigmas == 1.0 { alpha } else { alpha / 2 };
+                        ellipses.push((
+                            viz::ellipse(centre, sx * sx, r * sx * sy, sy * sy, sigmas),
+                            Pen {
+                                rgb,
+                                alpha,
+                                radius_m: ELLIPSE_RADIUS_M,
+                            },
+                        ));
+                    }
                 }
-            }
-        }
+                DrawnMode {
+                    k: m,
+                    probability: p,
+                    pen,
+                    path: path(&measured.all_modes[m], steps),
+                    anchor: predictor
+                        .anchors
+                        .as_ref()
+                        .map(|a| path(&a.trajectories[m], steps)),
+                    ellipses,
+                }
+            })
+            .collect();
+        let mean = path(&measured.mixture, steps);
+        let truth = path(&measured.truth, valid);
+        self.egos.push(EgoDrawing {
+            track_id: meta.track_id,
+            mean: mean.clone(),
+            truth: truth.clone(),
+            baseline: path(&measured.baseline, steps),
+            modes: drawn,
+            probabilities: probabilities.to_vec(),
+        });
         [mean, truth]
     }
 
-    /// Clears what a frame's predictions drew (the prediction entities, the truth and the
-    /// maneuver probabilities) at the current time.
-    pub fn clear(rec: &rerun::RecordingStream) -> Result<(), VizError> {
-        for entity in [viz::PREDICTION, viz::TRUTH, viz::MANEUVERS] {
-            rec.log(entity, &rerun::Clear::recursive())
-                .map_err(|e| VizError::Rerun(e.to_string()))?;
-        }
-        Ok(())
+    /// The ego whose maneuver probabilities are shown: the lowest track id predicted (only
+    /// models with maneuvers have them).
+    pub fn focus(&self) -> Option<&EgoDrawing> {
+        self.egos
+            .iter()
+            .filter(|e| e.probabilities.len() > 1)
+            .min_by_key(|e| e.track_id)
     }
 
-    /// Logs the frame's predictions at the current time.
-    pub fn log(self, rec: &rerun::RecordingStream) -> Result<(), VizError> {
-        let n = self.means.len();
-        viz::log_paths(
-            rec,
-            viz::MIXTURE,
-            &self.means,
-            &vec![viz::color([255, 255, 255], 255); n],
-            0.22,
-            None,
-        )?;
-        viz::log_paths(
-            rec,
-            viz::TRUTH,
-            &self.truths,
-            &vec![viz::color([20, 20, 20], 110); n],
-            0.15,
-            None,
-        )?;
-        viz::log_paths(
-            rec,
-            viz::BASELINE,
-            &self.baselines,
-            &vec![viz::color([200, 200, 200], 90); n],
-            0.08,
-            None,
-        )?;
-        viz::log_paths(
-            rec,
-            viz::MODES,
-            &self.modes,
-            &self.mode_colors,
-            0.14,
-            Some(self.mode_labels),
-        )?;
-        let faint = vec![viz::color([120, 120, 120], 70); self.anchors.len()];
-        viz::log_paths(rec, viz::ANCHORS, &self.anchors, &faint, 0.06, None)?;
-        viz::log_paths(
-            rec,
-            viz::ELLIPSES,
-            &self.ellipses,
-            &self.ellipse_colors,
-            0.05,
-            None,
-        )?;
-        if let Some((_, probabilities)) = self.focus {
-            viz::log_maneuvers(rec, &probabilities)?;
+    /// Logs the frame's predictions at the current time, each under its ego's entity, and
+    /// the focused ego's maneuver probabilities.
+    pub fn log(&self, rec: &rerun::RecordingStream) -> Result<(), VizError> {
+        for ego in &self.egos {
+            log_ego(rec, ego)?;
+        }
+        if let Some(focus) = self.focus() {
+            viz::log_maneuvers(rec, &focus.probabilities)?;
         }
         Ok(())
     }
+}
+
+fn pen_color(pen: Pen) -> rerun::Color {
+    viz::color(pen.rgb, pen.alpha)
+}
+
+/// Logs what one ego's prediction draws as one entity, `world/agents/<id>/prediction`
+/// (one log call per ego keeps an entity per road user affordable): the truth, the
+/// baseline, the anchors, the ellipses, the modes (labelled with their probabilities) and
+/// the mixture mean on top.
+fn log_ego(rec: &rerun::RecordingStream, ego: &EgoDrawing) -> Result<(), VizError> {
+    let id = ego.track_id;
+    let mut strips: Vec<&[[f64; 2]]> = vec![&ego.truth, &ego.baseline];
+    let mut pens = vec![TRUTH_PEN, BASELINE_PEN];
+    let mut labels = vec![String::new(), String::new()];
+    for mode in &ego.modes {
+        if let Some(anchor) = &mode.anchor {
+            strips.push(anchor);
+            pens.push(ANCHOR_PEN);
+            labels.push(String::new());
+        }
+        for (ellipse, pen) in &mode.ellipses {
+            strips.push(ellipse);
+            pens.push(*pen);
+            labels.push(String::new());
+        }
+    }
+    for mode in &ego.modes {
+        strips.push(&mode.path);
+        pens.push(mode.pen);
+        labels.push(format!("{id} p={:.2}", mode.probability));
+    }
+    strips.push(&ego.mean);
+    pens.push(MEAN_PEN);
+    labels.push(String::new());
+    viz::log_strokes(
+        rec,
+        &viz::prediction_entity(id),
+        &strips,
+        &pens
+            .iter()
+            .map(|p| (pen_color(*p), p.radius_m))
+            .collect::<Vec<_>>(),
+        labels,
+    )
+}
+
+/// Clears the drawn prediction of each of `egos` at the current time.
+pub(crate) fn clear_predictions(
+    rec: &rerun::RecordingStream,
+    egos: impl IntoIterator<Item = u32>,
+) -> Result<(), VizError> {
+    for id in egos {
+        viz::clear(rec, &viz::prediction_entity(id))?;
+    }
+    Ok(())
 }
 
 /// Logs the RMSE per horizon of one predictor: running over the replay so far and over this
@@ -197,39 +300,49 @@ pub(crate) fn log_rmse(
     Ok(())
 }
 
-/// Boxes of every road user at a frame and the 2 s histories of the vehicles.
+/// The 2 s history of the road user at `row`: every 4th frame back to 12 steps, oldest first.
+pub(crate) fn history(recording: &Recording, row: usize) -> Vec<[f64; 2]> {
+    let t = &recording.tracks;
+    let start = recording.track_rows[t.track_id[row] as usize].start;
+    (0..=12)
+        .rev()
+        .filter_map(|k| row.checked_sub(4 * k).filter(|&q| q >= start))
+        .map(|q| [t.x_m[q], t.y_m[q]])
+        .collect()
+}
+
+/// Logs every road user of a frame as its own entity (`world/agents/<id>`: its box and its
+/// 2 s history), and clears the road users of the previous frame's `previous` rows
+/// that are gone (with everything drawn below them). Returns the track ids cleared.
 pub(crate) fn log_road_users(
     rec: &rerun::RecordingStream,
     recording: &Recording,
     rows: &[usize],
-) -> Result<(), VizError> {
+    previous: &[usize],
+) -> Result<Vec<u32>, VizError> {
     let t = &recording.tracks;
-    let agents: Vec<AgentBox> = rows
-        .iter()
-        .map(|&r| AgentBox {
-            track_id: t.track_id[r],
-            class: recording.tracks_meta[t.track_id[r] as usize].class,
-            center_m: [t.x_m[r], t.y_m[r]],
-            heading_deg: t.heading_deg[r],
-            size_m: [t.length_m[r], t.width_m[r]],
-        })
-        .collect();
-    viz::log_agents(rec, &agents)?;
-    let mut histories = Vec::new();
-    let mut colors = Vec::new();
-    for &r in rows {
-        let track = t.track_id[r] as usize;
-        let start = recording.track_rows[track].start;
-        let class = recording.tracks_meta[track].class;
-        let points: Vec<[f64; 2]> = (0..=12)
-            .rev()
-            .filter_map(|k| r.checked_sub(4 * k).filter(|&q| q >= start))
-            .map(|q| [t.x_m[q], t.y_m[q]])
-            .collect();
-        if points.len() > 1 {
-            histories.push(points);
-            colors.push(viz::color(crate::style::class_color(class), 170));
+    let mut gone = Vec::new();
+    for &r in previous {
+        let id = t.track_id[r];
+        if !rows.iter().any(|&q| t.track_id[q] == id) {
+            viz::clear(rec, &viz::agent_entity(id))?;
+            gone.push(id);
         }
     }
-    viz::log_paths(rec, viz::HISTORY, &histories, &colors, 0.12, None)
+    for &r in rows {
+        let id = t.track_id[r];
+        let class = recording.tracks_meta[id as usize].class;
+        viz::log_agent(
+            rec,
+            &AgentBox {
+                track_id: id,
+                class,
+                center_m: [t.x_m[r], t.y_m[r]],
+                heading_deg: t.heading_deg[r],
+                size_m: [t.length_m[r], t.width_m[r]],
+            },
+            &history(recording, r),
+        )?;
+    }
+    Ok(gone)
 }

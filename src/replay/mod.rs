@@ -5,8 +5,10 @@
 
 mod case;
 mod draw;
+mod foxglove;
 mod window;
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use serde::Serialize;
@@ -14,6 +16,7 @@ use serde::Serialize;
 pub use case::CaseRecord;
 pub(crate) use case::{Context, Measure};
 pub(crate) use draw::{Drawing, log_road_users};
+pub use foxglove::{MODES_TOPIC, REPLAY_RECORD, RMSE_TOPIC};
 pub(crate) use window::{HISTORY_MARGIN_FRAMES, TrackLabels, window_recording};
 
 use crate::bag::{Bag, BagError};
@@ -294,138 +297,247 @@ fn recording_id(
     ))
 }
 
-/// Replays `bag` through `predictor` into the Rerun recording `output` (written through a
-/// temporary file).
+/// Where a replay writes: a Rerun recording, a review MCAP for Foxglove, or both.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct ReplayOutputs {
+    /// The Rerun recording (.rrd).
+    pub rrd: Option<PathBuf>,
+    /// The review MCAP (.mcap): the scene and the predictions for Foxglove.
+    pub mcap: Option<PathBuf>,
+}
+
+/// Replays `bag` through `predictor` into `outputs` (each written through a temporary file;
+/// none is left half-written when the replay fails).
 pub fn replay(
     bag: &Bag,
     site: &Site,
     predictor: &Predictor,
     options: &ReplayOptions,
-    output: &Path,
+    outputs: &ReplayOutputs,
+    progress: &mut dyn FnMut(u64, u64),
+) -> Result<ReplayReport, ReplayError> {
+    let paths: Vec<&Path> = [outputs.rrd.as_deref(), outputs.mcap.as_deref()]
+        .into_iter()
+        .flatten()
+        .collect();
+    if paths.is_empty() {
+        return Err(ReplayError::Options(
+            "a replay needs an output: a .rrd, a .mcap or both".to_string(),
+        ));
+    }
+    crate::round::write_all_via_temporary(
+        &paths,
+        |tmps| {
+            let mut tmps = tmps.iter();
+            let rrd = outputs.rrd.as_ref().and_then(|_| tmps.next());
+            let mcap = outputs.mcap.as_ref().and_then(|_| tmps.next());
+            replay_into(
+                bag,
+                site,
+                predictor,
+                options,
+                rrd.map(PathBuf::as_path),
+                mcap.map(PathBuf::as_path),
+                progress,
+            )
+        },
+        |path, source| ReplayError::Io {
+            path: path.to_path_buf(),
+            source,
+        },
+    )
+}
+
+/// The replay proper, into the temporary files.
+fn replay_into(
+    bag: &Bag,
+    site: &Site,
+    predictor: &Predictor,
+    options: &ReplayOptions,
+    rrd: Option<&Path>,
+    mcap: Option<&Path>,
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<ReplayReport, ReplayError> {
     let meta = bag.recording_meta().clone();
     let (first, last) = frame_range(bag, predictor, options)?;
     let background = bag.display_background_png()?.unwrap_or_default();
-    crate::round::write_via_temporary(
-        output,
-        |tmp| {
-            let rec = viz::create(
-                tmp,
-                viz::REPLAY_APPLICATION,
-                &recording_id(&meta, predictor, options, (first, last))?,
-                options.live.as_ref(),
-            )?;
-            viz::send_blueprint(&rec)?;
-            viz::log_site(&rec, site, &background)?;
-            if let Some(anchors) = &predictor.anchors {
-                viz::log_anchor_legend(&rec, site, anchors)?;
-            }
-            let parameters = format!(
-                "model: {}\nframes: {first}..={last}\nprediction every {} frames\nmodes drawn: {}\nbaseline: {}\ntracks: {}",
-                predictor.config.variant.name(),
-                options.rate_frames,
-                options.modes,
-                options.baseline.name(),
-                options
-                    .tracks
-                    .as_ref()
-                    .map_or("all".to_string(), |t| format!("{t:?}"))
-            );
-            rec.send_property("replay", &rerun::TextDocument::new(parameters.clone()))
-                .map_err(|e| VizError::Rerun(e.to_string()))?;
-            let mut measure = Measure::new(predictor, options.baseline);
-            let mut drawn = false;
-            let frames = for_each_window(
-                bag,
+    let id = recording_id(&meta, predictor, options, (first, last))?;
+    // Without a .rrd the Rerun calls go to a disabled stream (no-ops).
+    let rec = match rrd {
+        Some(path) => viz::create(path, viz::REPLAY_APPLICATION, &id, options.live.as_ref())?,
+        None => rerun::RecordingStream::disabled(),
+    };
+    viz::send_blueprint(&rec, options.live.is_some())?;
+    viz::log_site(&rec, site, &background)?;
+    if let Some(anchors) = &predictor.anchors {
+        viz::log_anchor_legend(&rec, site, anchors)?;
+    }
+    let tracks = options
+        .tracks
+        .as_ref()
+        .map_or("all".to_string(), |t| format!("{t:?}"));
+    let parameters = format!(
+        "model: {}\nframes: {first}..={last}\nprediction every {} frames\nmodes drawn: {}\nbaseline: {}\ntracks: {tracks}",
+        predictor.config.variant.name(),
+        options.rate_frames,
+        options.modes,
+        options.baseline.name(),
+    );
+    rec.send_property("replay", &rerun::TextDocument::new(parameters.clone()))
+        .map_err(|e| VizError::Rerun(e.to_string()))?;
+    let mut review = match mcap {
+        Some(path) => Some(foxglove::ReviewMcap::create(
+            path,
+            &meta,
+            site,
+            &background,
+            BTreeMap::from([
+                (
+                    "writer".to_string(),
+                    format!("roundview {}", env!("CARGO_PKG_VERSION")),
+                ),
+                (
+                    "recording_id".to_string(),
+                    format!("{:02}", meta.recording_id),
+                ),
+                ("replay_id".to_string(), id.clone()),
+                (
+                    "model".to_string(),
+                    predictor.config.variant.name().to_string(),
+                ),
+                (
+                    "model_fingerprint".to_string(),
+                    format!("{:016x}", predictor.fingerprint()?),
+                ),
+                ("frames".to_string(), format!("{first}..={last}")),
+                ("rate_frames".to_string(), options.rate_frames.to_string()),
+                ("modes".to_string(), options.modes.to_string()),
+                ("baseline".to_string(), options.baseline.name().to_string()),
+                ("tracks".to_string(), tracks.clone()),
+            ]),
+            (options.rate_frames, predictor.config.method.num_locations),
+        )?),
+        None => None,
+    };
+    let mut measure = Measure::new(predictor, options.baseline);
+    // The egos whose prediction is on screen, and whether the maneuver chart is.
+    let mut drawn: Vec<u32> = Vec::new();
+    let mut chart = false;
+    let frames = for_each_window(
+        bag,
+        site,
+        predictor,
+        options,
+        progress,
+        &mut |recording, labels, (w0, w1), p| {
+            let context = Context {
+                recording,
+                labels,
                 site,
-                predictor,
-                options,
-                progress,
-                &mut |recording, labels, (w0, w1), p| {
-                    let context = Context {
-                        recording,
-                        labels,
-                        site,
-                    };
-                    let by_frame = recording.rows_by_frame();
-                    let mut k = 0;
-                    for frame in w0..=w1 {
-                        viz::set_frame(&rec, frame, meta.frame_rate_hz);
-                        let rows: &[usize] =
-                            by_frame.get(frame as usize).map_or(&[], Vec::as_slice);
-                        log_road_users(&rec, recording, rows)?;
-                        let start = k;
-                        while k < p.kept.len() && p.set.meta[p.kept[k]].frame == frame {
-                            k += 1;
-                        }
-                        if start == k {
-                            // A prediction frame without predictions (the egos asked for
-                            // have left): what the last one drew is cleared, not left on
-                            // screen until the end.
-                            if drawn && frame.is_multiple_of(options.rate_frames) {
-                                Drawing::clear(&rec)?;
-                                drawn = false;
-                            }
-                            continue;
-                        }
-                        drawn = true;
-                        let mut drawing = Drawing::default();
-                        let mut frame_main = measure.main.empty_like("frame");
-                        let mut frame_baseline = measure.baseline.empty_like("frame");
-                        for (&i, &(batch, b)) in p.kept[start..k].iter().zip(&p.at[start..k]) {
-                            let prediction = &p.batches[batch];
-                            let measured = measure.add(&context, &p.set, i, prediction, b);
-                            frame_main.add(&measured.mixture, &[], &measured.truth, &measured.mask);
-                            frame_baseline.add(
-                                &measured.baseline,
-                                &[],
-                                &measured.truth,
-                                &measured.mask,
-                            );
-                            let paths = drawing.add(
-                                predictor,
-                                &p.set,
-                                i,
-                                prediction,
-                                b,
-                                &measured,
-                                options.modes,
-                            );
-                            if let Some(case) = measure.cases.last_mut() {
-                                case.paths = paths;
-                            }
-                        }
-                        drawing.log(&rec)?;
-                        draw::log_rmse(&rec, &measure.main.figures(), &frame_main.figures())?;
-                        draw::log_rmse(
-                            &rec,
-                            &measure.baseline.figures(),
-                            &frame_baseline.figures(),
-                        )?;
+            };
+            let by_frame = recording.rows_by_frame();
+            let rows_at = |frame: u32| by_frame.get(frame as usize).map_or(&[][..], Vec::as_slice);
+            let metadata = match review {
+                Some(_) => crate::bag::encode_road_user_metadata(recording),
+                None => Vec::new(),
+            };
+            let mut k = 0;
+            for frame in w0..=w1 {
+                viz::set_frame(&rec, frame, meta.frame_rate_hz);
+                let rows = rows_at(frame);
+                let previous = if frame > first {
+                    rows_at(frame - 1)
+                } else {
+                    &[]
+                };
+                let gone = log_road_users(&rec, recording, rows, previous)?;
+                drawn.retain(|id| !gone.contains(id));
+                if let Some(review) = review.as_mut() {
+                    review.road_users(recording, &metadata, frame, rows)?;
+                }
+                let start = k;
+                while k < p.kept.len() && p.set.meta[p.kept[k]].frame == frame {
+                    k += 1;
+                }
+                if !frame.is_multiple_of(options.rate_frames) {
+                    continue;
+                }
+                let mut drawing = Drawing::default();
+                let mut frame_main = measure.main.empty_like("frame");
+                let mut frame_baseline = measure.baseline.empty_like("frame");
+                for (&i, &(batch, b)) in p.kept[start..k].iter().zip(&p.at[start..k]) {
+                    let prediction = &p.batches[batch];
+                    let measured = measure.add(&context, &p.set, i, prediction, b);
+                    frame_main.add(&measured.mixture, &[], &measured.truth, &measured.mask);
+                    frame_baseline.add(&measured.baseline, &[], &measured.truth, &measured.mask);
+                    let paths = drawing.add(
+                        predictor,
+                        &p.set,
+                        i,
+                        prediction,
+                        b,
+                        &measured,
+                        options.modes,
+                    );
+                    if let Some(case) = measure.cases.last_mut() {
+                        case.paths = paths;
                     }
-                    Ok(())
-                },
-            )?;
-            let figures = measure.figures();
-            let report_md = report_markdown(&rec, &meta, &figures, &parameters, &measure.cases)?;
-            viz::log_report(&rec, viz::REPORT, &report_md)?;
-            rec.flush_blocking()
+                }
+                // An ego predicted before but not now (it has left, or its future is not
+                // known) has its prediction cleared, not left on screen until the end.
+                let now: Vec<u32> = drawing.egos.iter().map(|e| e.track_id).collect();
+                draw::clear_predictions(
+                    &rec,
+                    drawn.iter().copied().filter(|id| !now.contains(id)),
+                )?;
+                drawn = now;
+                if drawing.egos.is_empty() {
+                    if chart {
+                        viz::clear(&rec, viz::MANEUVERS)?;
+                        chart = false;
+                    }
+                    continue;
+                }
+                drawing.log(&rec)?;
+                chart = drawing.focus().is_some();
+                let (running_main, running_baseline) =
+                    (measure.main.figures(), measure.baseline.figures());
+                let (now_main, now_baseline) = (frame_main.figures(), frame_baseline.figures());
+                draw::log_rmse(&rec, &running_main, &now_main)?;
+                draw::log_rmse(&rec, &running_baseline, &now_baseline)?;
+                if let Some(review) = review.as_mut() {
+                    let cases = &measure.cases[measure.cases.len() - drawing.egos.len()..];
+                    review.predictions(frame, &drawing, cases)?;
+                    review.rmse(
+                        frame,
+                        (&running_main, &now_main),
+                        (&running_baseline, &now_baseline),
+                    )?;
+                }
+            }
+            // The rows of the road users that left stay in the batcher until flushed: a
+            // flush per window bounds the memory by the window (and is deterministic).
+            rec.flush_async()
                 .map_err(|e| VizError::Rerun(e.to_string()))?;
-            drop(rec);
-            Ok::<_, ReplayError>(ReplayReport {
-                recording_id: meta.recording_id,
-                frames,
-                predictions: measure.cases.len(),
-                figures,
-                cases: measure.cases,
-            })
+            Ok(())
         },
-        |source| ReplayError::Io {
-            path: output.to_path_buf(),
-            source,
-        },
-    )
+    )?;
+    let figures = measure.figures();
+    let report_md = report_markdown(&rec, &meta, &figures, &parameters, &measure.cases)?;
+    viz::log_report(&rec, viz::REPORT, &report_md)?;
+    rec.flush_blocking()
+        .map_err(|e| VizError::Rerun(e.to_string()))?;
+    drop(rec);
+    if let Some(review) = review {
+        review.finish()?;
+    }
+    Ok(ReplayReport {
+        recording_id: meta.recording_id,
+        frames,
+        predictions: measure.cases.len(),
+        figures,
+        cases: measure.cases,
+    })
 }
 
 /// The replay's report: the figures, the parameters and the ten worst cases, each logged as

@@ -32,8 +32,8 @@ pub use schema::{
 };
 pub use spelling::{Cell, NumberStyle, Spelling, TracksSpelling};
 pub use write::{
-    recording_meta_fields, recording_to_csv, temporary_path, write_atomically, write_recording,
-    write_via_temporary,
+    recording_meta_fields, recording_to_csv, temporary_path, write_all_via_temporary,
+    write_atomically, write_recording, write_via_temporary,
 };
 
 /// The name of a RounD location (ROUND_FORMAT.md), for messages.

@@ -258,6 +258,36 @@ pub fn write_via_temporary<T, E>(
     }
 }
 
+/// [`write_via_temporary`] for several files written together: `write` gets their temporary
+/// files (in the order of `paths`), and all are renamed into place only when it succeeds;
+/// when it fails, every temporary file is removed and the files at `paths` stay as they were.
+pub fn write_all_via_temporary<T, E>(
+    paths: &[&Path],
+    write: impl FnOnce(&[PathBuf]) -> Result<T, E>,
+    io_error: impl Fn(&Path, std::io::Error) -> E,
+) -> Result<T, E> {
+    let tmps: Vec<PathBuf> = paths.iter().map(|p| temporary_path(p)).collect();
+    let remove_all = |tmps: &[PathBuf]| {
+        for tmp in tmps {
+            let _ = std::fs::remove_file(tmp);
+        }
+    };
+    let value = match write(&tmps) {
+        Ok(value) => value,
+        Err(e) => {
+            remove_all(&tmps);
+            return Err(e);
+        }
+    };
+    for (k, (tmp, path)) in tmps.iter().zip(paths).enumerate() {
+        if let Err(e) = std::fs::rename(tmp, path) {
+            remove_all(&tmps[k..]);
+            return Err(io_error(path, e));
+        }
+    }
+    Ok(value)
+}
+
 /// The temporary file beside `path` that an atomic write goes through.
 pub fn temporary_path(path: &Path) -> PathBuf {
     let name = path

@@ -41,7 +41,7 @@ fn rerun_error(e: impl std::fmt::Display) -> VizError {
     VizError::Rerun(e.to_string())
 }
 
-fn send_blueprint(rec: &rerun::RecordingStream) -> Result<(), VizError> {
+fn send_blueprint(rec: &rerun::RecordingStream, live: bool) -> Result<(), VizError> {
     let top = Spatial2DView::new("Worst cases").with_origin("/world");
     let lane = StateTimelineView::new("Case on screen").with_origin("/triage");
     let list = TextDocumentView::new("Cases").with_origin(format!("/{CASE_LIST}"));
@@ -54,7 +54,8 @@ fn send_blueprint(rec: &rerun::RecordingStream) -> Result<(), VizError> {
         rec,
         Blueprint::new(Horizontal::new([top.into(), side.into()]).with_column_shares([0.66, 0.34]))
             .with_blueprint_panel(BlueprintPanel::from_state(PanelState::Collapsed))
-            .with_selection_panel(SelectionPanel::from_state(PanelState::Collapsed)),
+            .with_selection_panel(SelectionPanel::from_state(PanelState::Collapsed))
+            .with_time_panel(viz::time_panel("review", live)),
     )
 }
 
@@ -128,7 +129,7 @@ pub(crate) fn write(
                 &recording_id,
                 options.live.as_ref(),
             )?;
-            send_blueprint(&rec)?;
+            send_blueprint(&rec, options.live.is_some())?;
             viz::log_site(&rec, &first.site, &background)?;
             if let Some(anchors) = &predictor.anchors {
                 viz::log_anchor_legend(&rec, &first.site, anchors)?;
@@ -245,26 +246,35 @@ pub(crate) fn write(
                 rec.log(CASE_PHASE, &rerun::StateChange::single("before t"))
                     .map_err(rerun_error)?;
                 let by_frame = recording.rows_by_frame();
+                let mut on_screen: Vec<u32> = Vec::new();
+                let rows_at =
+                    |frame: u32| by_frame.get(frame as usize).map_or(&[][..], Vec::as_slice);
                 for frame in a..=b {
                     rec.set_duration_secs("review", at(frame));
                     if frame == case.frame {
                         rec.log(CASE_PHASE, &rerun::StateChange::single("t: predicted"))
                             .map_err(rerun_error)?;
                     }
-                    let rows: &[usize] = by_frame.get(frame as usize).map_or(&[], Vec::as_slice);
-                    log_road_users(&rec, &recording, rows)?;
+                    let previous = if frame > a { rows_at(frame - 1) } else { &[] };
+                    let gone = log_road_users(&rec, &recording, rows_at(frame), previous)?;
+                    on_screen.retain(|id| !gone.contains(id));
+                    for &r in rows_at(frame) {
+                        let id = recording.tracks.track_id[r];
+                        if !on_screen.contains(&id) {
+                            on_screen.push(id);
+                        }
+                    }
+                    // The ego's prediction stays drawn over the span even when it leaves.
+                    if gone.contains(&case.track_id) {
+                        drawing.log(&rec)?;
+                    }
                 }
-                // Clear the case before the next one starts.
+                // Clear the case before the next one starts: its marker and each road user
+                // it drew (with its prediction below it).
                 rec.set_duration_secs("review", at(b) + GAP_S / 2.0);
-                for clear in [
-                    entity.as_str(),
-                    "world/prediction",
-                    viz::TRUTH,
-                    viz::AGENTS,
-                    viz::HISTORY,
-                ] {
-                    rec.log(clear, &rerun::Clear::recursive())
-                        .map_err(rerun_error)?;
+                viz::clear(&rec, &entity)?;
+                for id in on_screen {
+                    viz::clear(&rec, &viz::agent_entity(id))?;
                 }
                 for lane in [CASE_LANE, CASE_PHASE] {
                     rec.log(lane, &rerun::StateChange::single(""))

@@ -4,8 +4,8 @@
 //! The 2-D view is y-down: metric positions are logged as (x, -y) and the background image is
 //! scaled so that one pixel is orthoPxToMeter * 10 m. Timelines are `frame` (sequence) and
 //! `time` (duration); the wall-clock `log_time` is off and the start time fixed, so the same
-//! input writes the same file. Road users, histories and predictions are batched: a few
-//! entities hold every agent as instances.
+//! input writes the same file. Each road user is its own entity (`world/agents/<id>`) with its
+//! 2 s history and its prediction below it, cleared when its track ends.
 
 use std::path::Path;
 
@@ -14,7 +14,7 @@ use rerun::{
     Transform3D,
     blueprint::{
         BarChartView, Blueprint, BlueprintPanel, Horizontal, SelectionPanel, Spatial2DView,
-        TextDocumentView, TimeSeriesView, Vertical, components::PanelState,
+        TextDocumentView, TimePanel, TimeSeriesView, Vertical, components::PanelState,
     },
 };
 
@@ -25,28 +25,13 @@ use crate::style::{Rgb, class_color, location_color};
 pub const BACKGROUND: &str = "world/background";
 /// Entity of the zone outlines.
 pub const ZONES: &str = "world/zones";
-/// Entity of the road users' boxes.
+/// Root of the road users: one entity per track, `world/agents/<track_id>` (its box and its
+/// history), with its prediction below it, so that selecting a vehicle follows it.
 pub const AGENTS: &str = "world/agents";
-/// Entity of the 2 s histories.
-pub const HISTORY: &str = "world/history";
-/// Entity of the true futures (dimmed).
-pub const TRUTH: &str = "world/truth";
-/// Entity of the mixture means.
-pub const MIXTURE: &str = "world/prediction/mean";
-/// Everything a prediction draws lies below this.
-pub const PREDICTION: &str = "world/prediction";
-/// Entity of the most probable modes.
-pub const MODES: &str = "world/prediction/modes";
-/// Entity of the anchors the drawn modes came from.
-pub const ANCHORS: &str = "world/prediction/anchors";
-/// Entity of the GMM ellipses.
-pub const ELLIPSES: &str = "world/prediction/ellipses";
 /// Root of the worst cases' entities (one per case, at its time).
 pub const WORST: &str = "world/worst";
 /// Entity of the anchors' legend (static, in a corner of the top view).
 pub const ANCHOR_LEGEND: &str = "world/legend/anchors";
-/// Entity of the baseline's prediction.
-pub const BASELINE: &str = "world/prediction/baseline";
 /// Root of the metric series.
 pub const METRICS: &str = "metrics";
 /// Entity of the maneuver probabilities of the focused vehicle.
@@ -68,6 +53,8 @@ pub enum Live {
 pub const DEFAULT_VIEWER_URL: &str = "rerun+http://127.0.0.1:9876/proxy";
 /// How long a connection to the viewer may take before `--connect` is an error.
 const CONNECT_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(2);
+/// Rows of one entity gathered into a chunk (10 s of a road user at 25 Hz).
+const CHUNK_ROWS: u64 = 250;
 /// How often a live recording's chunks go out (the file's content is the same).
 const LIVE_FLUSH: std::time::Duration = std::time::Duration::from_millis(100);
 
@@ -138,11 +125,14 @@ pub fn create(
 ) -> Result<RecordingStream, VizError> {
     // A file alone: chunks flush by size only, never by wall-clock time, so chunking is
     // deterministic. Live: they go out every LIVE_FLUSH, so the viewer shows them at once.
+    // Every road user is its own entity, and the batcher holds each entity's rows until its
+    // own threshold: a count of rows bounds the memory (and keeps chunking deterministic).
     let batcher = rerun::log::ChunkBatcherConfig {
         flush_tick: match live {
             Some(_) => LIVE_FLUSH,
             None => std::time::Duration::MAX,
         },
+        flush_num_rows: CHUNK_ROWS,
         ..rerun::log::ChunkBatcherConfig::DEFAULT
     };
     let builder = rerun::RecordingStreamBuilder::new(application_id)
@@ -309,34 +299,84 @@ pub struct AgentBox {
     pub size_m: [f64; 2],
 }
 
-/// Logs every road user of a frame as an oriented box outline with its class colour and id.
-pub fn log_agents(rec: &RecordingStream, agents: &[AgentBox]) -> Result<(), VizError> {
-    let strips: Vec<Vec<[f32; 2]>> = agents
+/// The entity of road user `track_id` (its box).
+pub fn agent_entity(track_id: u32) -> String {
+    format!("{AGENTS}/{track_id}")
+}
+
+/// The entity below which a road user's prediction is drawn.
+pub fn prediction_entity(track_id: u32) -> String {
+    format!("{AGENTS}/{track_id}/prediction")
+}
+
+/// Clears `entity` and everything below it at the current time.
+pub fn clear(rec: &RecordingStream, entity: &str) -> Result<(), VizError> {
+    rec.log(entity, &rerun::Clear::recursive())
+        .map_err(rerun_error)
+}
+
+/// The outline of a road user's oriented box, closed, in the view's frame.
+fn box_outline(a: &AgentBox) -> Vec<[f32; 2]> {
+    let (s, c) = a.heading_deg.to_radians().sin_cos();
+    let (hl, hw) = (a.size_m[0] / 2.0, a.size_m[1] / 2.0);
+    [(hl, hw), (hl, -hw), (-hl, -hw), (-hl, hw), (hl, hw)]
         .iter()
-        .map(|a| {
-            let (s, c) = a.heading_deg.to_radians().sin_cos();
-            let (hl, hw) = (a.size_m[0] / 2.0, a.size_m[1] / 2.0);
-            [(hl, hw), (hl, -hw), (-hl, -hw), (-hl, hw), (hl, hw)]
-                .iter()
-                .map(|(u, v)| {
-                    view_point(a.center_m[0] + u * c - v * s, a.center_m[1] + u * s + v * c)
-                })
-                .collect()
-        })
-        .collect();
-    let colors: Vec<rerun::Color> = agents
-        .iter()
-        .map(|a| rgba(class_color(a.class), 255))
-        .collect();
-    let labels: Vec<String> = agents.iter().map(|a| a.track_id.to_string()).collect();
+        .map(|(u, v)| view_point(a.center_m[0] + u * c - v * s, a.center_m[1] + u * s + v * c))
+        .collect()
+}
+
+/// Logs one road user at the current time at [`agent_entity`]: its oriented box outline in
+/// its class's colour, labelled with its track id, and its `history` (site frame, oldest
+/// first; none when it has fewer than two points), fainter.
+pub fn log_agent(
+    rec: &RecordingStream,
+    agent: &AgentBox,
+    history: &[[f64; 2]],
+) -> Result<(), VizError> {
+    let rgb = class_color(agent.class);
+    let mut strips = vec![box_outline(agent)];
+    let mut colors = vec![rgba(rgb, 255)];
+    let mut radii = vec![0.18f32];
+    let mut labels = vec![agent.track_id.to_string()];
+    if history.len() > 1 {
+        strips.push(history.iter().map(|q| view_point(q[0], q[1])).collect());
+        colors.push(rgba(rgb, 170));
+        radii.push(0.12);
+        labels.push(String::new());
+    }
     rec.log(
-        AGENTS,
+        agent_entity(agent.track_id),
         &LineStrips2D::new(strips)
             .with_colors(colors)
+            .with_radii(radii)
             .with_labels(labels)
             .with_show_labels(true)
-            .with_radii([0.18])
             .with_draw_order(5.0),
+    )
+    .map_err(rerun_error)
+}
+
+/// Logs polylines (site frame) as one entity, each with its colour and half width, labelled
+/// (an empty label shows none).
+pub fn log_strokes(
+    rec: &RecordingStream,
+    entity: &str,
+    paths: &[&[[f64; 2]]],
+    pens: &[(rerun::Color, f32)],
+    labels: Vec<String>,
+) -> Result<(), VizError> {
+    let strips: Vec<Vec<[f32; 2]>> = paths
+        .iter()
+        .map(|p| p.iter().map(|q| view_point(q[0], q[1])).collect())
+        .collect();
+    rec.log(
+        entity,
+        &LineStrips2D::new(strips)
+            .with_colors(pens.iter().map(|p| p.0))
+            .with_radii(pens.iter().map(|p| p.1))
+            .with_labels(labels)
+            .with_show_labels(true)
+            .with_draw_order(3.0),
     )
     .map_err(rerun_error)
 }
@@ -409,7 +449,7 @@ pub fn log_report(rec: &RecordingStream, entity: &str, markdown: &str) -> Result
 
 /// Sends the layout: the top view large, the RMSE plots and the maneuver probabilities beside
 /// it, the report below them.
-pub fn send_blueprint(rec: &RecordingStream) -> Result<(), VizError> {
+pub fn send_blueprint(rec: &RecordingStream, live: bool) -> Result<(), VizError> {
     let top = Spatial2DView::new("Roundabout").with_origin("/world");
     let rmse = TimeSeriesView::new("RMSE per horizon (m)").with_origin(format!("/{METRICS}"));
     let maneuvers = BarChartView::new("Maneuver probabilities (k = acc * 8 + location)")
@@ -422,8 +462,22 @@ pub fn send_blueprint(rec: &RecordingStream) -> Result<(), VizError> {
         rec,
         Blueprint::new(root)
             .with_blueprint_panel(BlueprintPanel::from_state(PanelState::Collapsed))
-            .with_selection_panel(SelectionPanel::from_state(PanelState::Collapsed)),
+            .with_selection_panel(SelectionPanel::from_state(PanelState::Collapsed))
+            .with_time_panel(time_panel("time", live)),
     )
+}
+
+/// The time panel of a layout: the play bar without the streams tree (the views get the
+/// height), on `timeline`; a file opens paused at its start for review, a live stream
+/// follows the latest data.
+pub fn time_panel(timeline: &str, live: bool) -> TimePanel {
+    TimePanel::new()
+        .with_state(PanelState::Collapsed)
+        .with_timeline(timeline)
+        .with_play_state(match live {
+            true => rerun::blueprint::components::PlayState::Following,
+            false => rerun::blueprint::components::PlayState::Paused,
+        })
 }
 
 /// Sends a layout as the recording's active and default blueprint.

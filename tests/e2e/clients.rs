@@ -33,6 +33,22 @@ pub fn script(name: &str) -> PathBuf {
         .join(name)
 }
 
+/// Runs client `name` with `args` and parses the JSON it prints; a failing client fails the
+/// test with its stderr.
+pub fn client_json(python: &std::path::Path, name: &str, args: &[&std::ffi::OsStr]) -> Value {
+    let output = Command::new(python)
+        .arg(script(name))
+        .args(args)
+        .output()
+        .expect("failed to start Python");
+    assert!(
+        output.status.success(),
+        "{name} failed:\n{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    serde_json::from_slice(&output.stdout).unwrap_or_else(|e| panic!("{name} prints JSON: {e}"))
+}
+
 #[test]
 fn lxd_io_reads_a_synthetic_dataset_like_roundview() {
     let Some(python) = python() else { return };

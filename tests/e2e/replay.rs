@@ -6,7 +6,7 @@ use std::sync::OnceLock;
 
 use serde_json::Value;
 
-use crate::clients::{python, script};
+use crate::clients::{client_json, python, script};
 use crate::util::{run_err, run_ok, short_dataset, train_quick};
 
 /// A quickly trained 3D-A model and the short recording as MCAP, made once.
@@ -83,17 +83,7 @@ fn replay_writes_a_recording_and_its_figures() {
         verify.status.success() && report.contains("verified without error"),
         "{report}"
     );
-    let output = Command::new(&python)
-        .arg(script("rrd_read.py"))
-        .arg(&rrd)
-        .output()
-        .unwrap();
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    let seen: Value = serde_json::from_slice(&output.stdout).unwrap();
+    let seen = client_json(&python, "rrd_read.py", &[rrd.as_os_str()]);
     for (k, figure) in figures["figures"]
         .as_array()
         .unwrap()
@@ -114,17 +104,10 @@ fn replay_writes_a_recording_and_its_figures() {
             );
         }
     }
-    let entities = &seen["entities"];
+    let entities = seen["entities"].as_object().unwrap();
     for entity in [
         "/world/background",
         "/world/zones",
-        "/world/agents",
-        "/world/history",
-        "/world/truth",
-        "/world/prediction/mean",
-        "/world/prediction/modes",
-        "/world/prediction/anchors",
-        "/world/prediction/ellipses",
         "/report",
         "/maneuvers",
         "/world/legend/anchors",
@@ -132,8 +115,39 @@ fn replay_writes_a_recording_and_its_figures() {
     ] {
         assert!(entities[entity].as_u64().unwrap_or(0) > 0, "no {entity}");
     }
-    // One row of agents per frame of the range.
-    assert_eq!(entities["/world/agents"], 751);
+    // One entity per road user, its prediction below it: a row per frame it is on screen
+    // in 500..=1250, and a clear the frame after its track ends there.
+    let recording = roundview::round::read_recording(
+        &roundview::round::DatasetFolder::open(short_dataset())
+            .unwrap()
+            .recording(2)
+            .unwrap(),
+    )
+    .unwrap();
+    let shown = (500..=1250u32)
+        .map(|f| recording.tracks.frame.iter().filter(|&&g| g == f).count() as u64)
+        .sum::<u64>();
+    let ended = recording
+        .tracks_meta
+        .iter()
+        .filter(|t| (500..1250).contains(&t.final_frame))
+        .count() as u64;
+    let is_agent = |path: &str, suffix: &str| {
+        path.strip_prefix("/world/agents/")
+            .and_then(|rest| rest.strip_suffix(suffix))
+            .is_some_and(|id| !id.is_empty() && id.bytes().all(|b| b.is_ascii_digit()))
+    };
+    let agent_rows: u64 = entities
+        .iter()
+        .filter(|(path, _)| is_agent(path, ""))
+        .map(|(_, rows)| rows.as_u64().unwrap())
+        .sum();
+    assert_eq!(agent_rows, shown + ended, "rows of /world/agents/<id>");
+    let predicted = entities
+        .keys()
+        .filter(|path| is_agent(path, "/prediction"))
+        .count();
+    assert!(predicted > 10, "{predicted} egos with a prediction entity");
 }
 
 #[test]
@@ -226,15 +240,16 @@ fn the_demo_replays_the_embedded_recording_through_the_shipped_model() {
 }
 
 /// What rerun-sdk's RrdReader finds in a recording (tests/clients/rrd_facts.py).
-fn rrd_facts(python: &Path, rrd: &Path) -> Value {
-    try_rrd_facts(python, rrd).unwrap_or_else(|e| panic!("{e}"))
+fn rrd_facts(python: &Path, rrd: &Path, track: Option<&str>) -> Value {
+    try_rrd_facts(python, rrd, track).unwrap_or_else(|e| panic!("{e}"))
 }
 
 /// [`rrd_facts`], or why the client could not read the file.
-fn try_rrd_facts(python: &Path, rrd: &Path) -> Result<Value, String> {
+fn try_rrd_facts(python: &Path, rrd: &Path, track: Option<&str>) -> Result<Value, String> {
     let output = Command::new(python)
         .arg(script("rrd_facts.py"))
         .arg(rrd)
+        .args(track)
         .output()
         .map_err(|e| e.to_string())?;
     if !output.status.success() {
@@ -265,7 +280,7 @@ fn recordings_open_right_labels_shown_stale_predictions_cleared_ids_distinct() {
     let rrd = dir.path().join("ego.rrd");
     let ego_id = ego.track_id.to_string();
     replay(&rrd, &["--tracks", &ego_id]);
-    let facts = rrd_facts(&python, &rrd);
+    let facts = rrd_facts(&python, &rrd, Some(&ego_id));
     assert_eq!(facts["zone_labels_shown"], true, "{facts}");
     let means: Vec<u64> = serde_json::from_value(facts["mean_frames"].clone()).unwrap();
     let clears: Vec<u64> = serde_json::from_value(facts["clear_frames"].clone()).unwrap();
@@ -295,7 +310,7 @@ fn recordings_open_right_labels_shown_stale_predictions_cleared_ids_distinct() {
         "--tracks",
         &ego_id,
     ]);
-    let other = rrd_facts(&python, &shipped);
+    let other = rrd_facts(&python, &shipped, None);
     let ids = [
         facts["stores"][0]["recording_id"]
             .as_str()
@@ -321,7 +336,7 @@ fn recordings_open_right_labels_shown_stale_predictions_cleared_ids_distinct() {
         "--top",
         "3",
     ]);
-    let triage = rrd_facts(&python, &out.join("worst.rrd"));
+    let triage = rrd_facts(&python, &out.join("worst.rrd"), None);
     assert_eq!(triage["stores"][0]["application_id"], "roundview-triage");
     assert!(
         triage["stores"][0]["recording_id"]
@@ -395,11 +410,11 @@ fn a_replay_streams_live_to_a_running_viewer_and_writes_its_file() {
     let url = format!("rerun+http://127.0.0.1:{port}/proxy");
     replay(&rrd, &["--to-frame", "800", "--connect", &url]);
     // The server saves the stream as it arrives: wait until it holds what the file holds.
-    let file = rrd_facts(&python, &rrd);
+    let file = rrd_facts(&python, &rrd, Some("all"));
     let mut live = Value::Null;
     for _ in 0..40 {
         std::thread::sleep(std::time::Duration::from_millis(250));
-        if let Ok(facts) = try_rrd_facts(&python, &received) {
+        if let Ok(facts) = try_rrd_facts(&python, &received, Some("all")) {
             live = facts;
             if live["mean_frames"] == file["mean_frames"] {
                 break;
@@ -417,4 +432,184 @@ fn a_replay_streams_live_to_a_running_viewer_and_writes_its_file() {
         "every prediction reached the viewer"
     );
     assert!(!file["mean_frames"].as_array().unwrap().is_empty());
+}
+
+#[test]
+fn replay_writes_a_review_mcap_that_foxglove_reads() {
+    let dir = tempfile::tempdir().unwrap();
+    let review = dir.path().join("review.mcap");
+    let stdout = replay(&review, &["--from-s", "20", "--to-s", "40"]);
+    assert!(stdout.contains("review.mcap"), "{stdout}");
+    // The MCAP instead of the .rrd: no .rrd, the figures beside it.
+    let mut written: Vec<String> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    written.sort();
+    assert_eq!(written, ["review.json", "review.mcap"]);
+    let figures: Value =
+        serde_json::from_str(&std::fs::read_to_string(review.with_extension("json")).unwrap())
+            .unwrap();
+    let Some(python) = python() else { return };
+    let seen = client_json(&python, "review_read.py", &[review.as_os_str()]);
+    assert_eq!(seen["tf_roots"], serde_json::json!(["map"]), "{seen}");
+    assert_eq!(seen["entity_frames"], serde_json::json!(["map"]));
+    assert_eq!(seen["unlabelled_road_users"], 0);
+    assert_eq!(seen["image_is_png"], true);
+    assert_eq!(seen["grid"]["complete"], true);
+    // Every prediction is an entity with its ellipses as loops, a label per mode, a
+    // lifetime and its track id; the modes come with their probabilities.
+    assert_eq!(seen["prediction_entities"], figures["predictions"]);
+    for (what, n) in seen["prediction_entities_without"].as_object().unwrap() {
+        assert_eq!(n, 0, "prediction entities without {what}");
+    }
+    // 3 modes drawn, 1- and 2-sigma at 4 horizons.
+    assert_eq!(
+        seen["loops"].as_u64().unwrap(),
+        figures["predictions"].as_u64().unwrap() * 3 * 8
+    );
+    assert_eq!(
+        seen["counts"]["/prediction/modes"],
+        seen["counts"]["/metrics/rmse"]
+    );
+    assert_eq!(seen["bad_probabilities"], 0);
+    assert_eq!(seen["unsorted_modes"], 0);
+    assert_eq!(seen["schemas"]["/metrics/rmse"][2], "json");
+    assert_eq!(seen["schemas"]["/metrics/rmse"][1], "jsonschema");
+    // The running RMSE's last value is the replay's figure.
+    for figure in figures["figures"].as_array().unwrap().iter().skip(1) {
+        let name = figure["name"].as_str().unwrap();
+        for h in 0..4 {
+            let got = seen["last_running_rmse"][name][h].as_f64().unwrap();
+            let expected = figure["rmse_m"][h].as_f64().unwrap();
+            assert!(
+                (got - expected).abs() < 1e-9,
+                "{name} {h}: {got} against {expected}"
+            );
+        }
+    }
+    let replay_record = &seen["metadata"]["roundview.replay"];
+    assert_eq!(replay_record["recording_id"], "02");
+    assert!(
+        replay_record["replay_id"]
+            .as_str()
+            .unwrap()
+            .starts_with("replay-02-3d-a-")
+    );
+}
+
+#[test]
+fn replay_writes_the_review_mcap_beside_the_rrd_and_refuses_unknown_outputs() {
+    let dir = tempfile::tempdir().unwrap();
+    let rrd = dir.path().join("r.rrd");
+    replay(&rrd, &["--to-s", "8", "--mcap"]);
+    assert!(rrd.is_file() && rrd.with_extension("mcap").is_file());
+    let named = dir.path().join("named.mcap");
+    let rrd2 = dir.path().join("r2.rrd");
+    replay(&rrd2, &["--to-s", "8", "--mcap", named.to_str().unwrap()]);
+    assert!(rrd2.is_file() && named.is_file());
+
+    let png = dir.path().join("x.png");
+    let stderr = run_err(&replay_args(&png, &[]));
+    assert!(
+        stderr.contains("x.png") && stderr.contains("unknown output extension .png"),
+        "{stderr}"
+    );
+    assert!(!png.exists());
+}
+
+/// The topics of an MCAP file with their schemas' bytes, read with the mcap crate.
+fn topics_of(path: &Path) -> std::collections::BTreeMap<String, Vec<u8>> {
+    let bytes = std::fs::read(path).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    summary
+        .channels
+        .values()
+        .map(|c| {
+            let schema = c.schema.as_ref().map_or(Vec::new(), |s| s.data.to_vec());
+            (c.topic.clone(), schema)
+        })
+        .collect()
+}
+
+#[test]
+fn the_shipped_foxglove_layout_shows_what_the_files_hold() {
+    let layout: Value = serde_json::from_str(
+        &std::fs::read_to_string(
+            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets/foxglove/roundview-layout.json"),
+        )
+        .unwrap(),
+    )
+    .unwrap();
+    let panels = layout["configById"].as_object().unwrap();
+    // Every panel of the tree is configured, and the four the README names are there.
+    fn leaves(node: &Value, out: &mut Vec<String>) {
+        match node {
+            Value::String(id) => out.push(id.clone()),
+            Value::Object(split) => {
+                leaves(&split["first"], out);
+                leaves(&split["second"], out);
+            }
+            _ => panic!("a layout node is a panel id or a split: {node}"),
+        }
+    }
+    let mut ids = Vec::new();
+    leaves(&layout["layout"], &mut ids);
+    for id in &ids {
+        assert!(panels.contains_key(id), "{id} has no configuration");
+    }
+    for kind in ["3D!", "Image!", "Plot!", "RawMessages!"] {
+        assert!(ids.iter().any(|id| id.starts_with(kind)), "no {kind} panel");
+    }
+    let scene = &panels["3D!roundview-scene"];
+    assert_eq!(scene["followTf"], "map");
+    // Every topic a panel names is in the converted MCAP or the replay's review MCAP, and
+    // every field a message path names is in the topic's schema.
+    let dir = tempfile::tempdir().unwrap();
+    let review = dir.path().join("review.mcap");
+    replay(&review, &["--to-s", "4"]);
+    let (_, mcap, _) = fixtures();
+    let mut topics = topics_of(mcap);
+    topics.extend(topics_of(&review));
+    let mut paths: Vec<String> = scene["topics"]
+        .as_object()
+        .unwrap()
+        .keys()
+        .cloned()
+        .collect();
+    paths.push(
+        panels["Image!roundview-background"]["imageMode"]["imageTopic"]
+            .as_str()
+            .unwrap()
+            .to_string(),
+    );
+    paths.push(
+        panels["RawMessages!roundview-raw"]["topicPath"]
+            .as_str()
+            .unwrap()
+            .to_string(),
+    );
+    for (id, panel) in panels {
+        if id.starts_with("Plot!") {
+            for path in panel["paths"].as_array().unwrap() {
+                paths.push(path["value"].as_str().unwrap().to_string());
+            }
+        }
+    }
+    for path in &paths {
+        let (topic, fields) = path.split_once('.').unwrap_or((path, ""));
+        let schema = topics
+            .get(topic)
+            .unwrap_or_else(|| panic!("{path}: no topic {topic} in either file"));
+        for field in fields.split('.').filter(|f| !f.is_empty()) {
+            let name: String = field
+                .chars()
+                .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
+                .collect();
+            assert!(
+                schema.windows(name.len()).any(|w| w == name.as_bytes()),
+                "{path}: no field {name} in the schema of {topic}"
+            );
+        }
+    }
 }
