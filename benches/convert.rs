@@ -51,6 +51,26 @@ fn polars_parse(path: &std::path::Path) -> usize {
         .height()
 }
 
+/// The uncompressed bytes of every message in `mcap`, concatenated (what the writer's zstd
+/// compresses, less the records' few framing bytes).
+fn message_bytes(mcap: &std::path::Path) -> Vec<u8> {
+    let file = std::fs::read(mcap).expect("the MCAP");
+    let mut bytes = Vec::new();
+    for message in mcap::MessageStream::new(&file).expect("a readable MCAP") {
+        bytes.extend_from_slice(&message.expect("a message").data);
+    }
+    bytes
+}
+
+/// Bare zstd at level 1 over `bytes` in chunks of the writer's size (4 MB), one thread.
+fn zstd_level_1(bytes: &[u8]) -> usize {
+    let mut compressor = zstd::bulk::Compressor::new(1).expect("zstd");
+    bytes
+        .chunks(4 * 1024 * 1024)
+        .map(|chunk| compressor.compress(chunk).expect("compress").len())
+        .sum()
+}
+
 fn peak_rss_mb() -> f64 {
     std::fs::read_to_string("/proc/self/status")
         .ok()
@@ -105,6 +125,8 @@ fn main() {
     let (write_s, _) = best_of(runs, || {
         write_mcap(&recording, Some(&site), &mcap, &mut |_, _| {}).expect("write")
     });
+    let messages = message_bytes(&mcap);
+    let (zstd_s, compressed) = best_of(runs, || zstd_level_1(&messages));
     let out = scratch.path().join("export");
     let (export_s, _) = best_of(runs, || {
         let bag = Bag::open(&mcap).expect("open");
@@ -141,6 +163,19 @@ fn main() {
         convert_s,
         convert_s / parse_s,
         rows as f64 / convert_s
+    );
+    println!(
+        "bare zstd level 1 of the message bytes:    {:.3} s  ({:.1} MB -> {:.1} MB)",
+        zstd_s,
+        messages.len() as f64 / 1e6,
+        compressed as f64 / 1e6
+    );
+    let floor = parse_s + zstd_s;
+    println!(
+        "convert against polars parse + bare zstd:  {:.2}x ({:.3} s against {:.3} s; floor 1.3x)",
+        convert_s / floor,
+        convert_s,
+        floor
     );
     println!(
         "export (read MCAP + write CSV):            {:.3} s  ({:.2}x baseline, {:.2}x convert)",
