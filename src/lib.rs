@@ -15,6 +15,7 @@ pub mod metrics;
 pub mod model;
 pub mod replay;
 pub mod round;
+pub mod shipped;
 pub mod site;
 pub mod style;
 pub mod summary;

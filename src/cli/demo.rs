@@ -15,7 +15,7 @@ use crate::round::{read_recording, resolve_recordings};
 #[derive(Debug, Args)]
 pub struct DemoArgs {
     /// Output folder for demo.mcap, demo.rrd, demo.json and the triage (triage/).
-    #[arg(long, short, default_value = "out/demo")]
+    #[arg(long = "output", short, alias = "out", default_value = "out/demo")]
     pub out: PathBuf,
     /// A model directory (default: the shipped 3D-A model).
     #[arg(long)]
@@ -27,12 +27,9 @@ pub struct DemoArgs {
 
 /// Runs `roundview demo`.
 pub fn run(args: DemoArgs, progress: bool) -> anyhow::Result<()> {
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-    let input = root.join("recordings/neuweiler-synth");
-    let model = args
-        .model
-        .clone()
-        .unwrap_or_else(super::replay::default_model);
+    let input =
+        crate::shipped::embedded_recording().context("failed to provide the embedded recording")?;
+    let model = super::replay::model_or_default(&args.model)?;
     let predictor = Predictor::load(&model)
         .with_context(|| format!("failed to load the model {}", model.display()))?;
     std::fs::create_dir_all(&args.out)

@@ -215,10 +215,7 @@ pub fn run(args: TriageArgs, progress: bool) -> anyhow::Result<()> {
         }
         return super::print(&text);
     }
-    let model = args
-        .model
-        .clone()
-        .unwrap_or_else(super::replay::default_model);
+    let model = super::replay::model_or_default(&args.model)?;
     let predictor = load(&model)?;
     let inputs = open_at_location(&args.inputs, &[(&model, &predictor)], !progress)?;
     run_triage(&inputs, &predictor, &options, &args.output, progress, true)
