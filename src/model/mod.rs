@@ -74,6 +74,24 @@ pub enum ModelError {
         /// What is wrong.
         message: String,
     },
+    /// A model file could not be written.
+    #[error("cannot write {}", path.display())]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: crate::round::RoundError,
+    },
+    /// A value could not be serialised to JSON.
+    #[error("cannot serialise {what} to JSON")]
+    Serialize {
+        /// What.
+        what: String,
+        /// serde_json's error.
+        #[source]
+        source: serde_json::Error,
+    },
     /// A configuration value is out of range.
     #[error("invalid training configuration: {0}")]
     Config(String),
@@ -94,4 +112,37 @@ pub enum ModelError {
         /// Batch.
         batch: usize,
     },
+}
+
+/// `value` as pretty JSON with a final line break, or the error naming `what`.
+pub(crate) fn pretty_json<T: serde::Serialize>(
+    value: &T,
+    what: &str,
+) -> Result<String, ModelError> {
+    serde_json::to_string_pretty(value)
+        .map(|text| text + "\n")
+        .map_err(|source| serialize_error(what, source))
+}
+
+/// `value` as compact JSON, or the error naming `what`.
+pub(crate) fn compact_json<T: serde::Serialize>(
+    value: &T,
+    what: &str,
+) -> Result<String, ModelError> {
+    serde_json::to_string(value).map_err(|source| serialize_error(what, source))
+}
+
+fn serialize_error(what: &str, source: serde_json::Error) -> ModelError {
+    ModelError::Serialize {
+        what: what.to_string(),
+        source,
+    }
+}
+
+/// Writes `text` to `path` through a temporary file.
+pub(crate) fn write_model_file(path: &std::path::Path, text: &str) -> Result<(), ModelError> {
+    crate::round::write_atomically(path, text.as_bytes()).map_err(|source| ModelError::Write {
+        path: path.to_path_buf(),
+        source,
+    })
 }

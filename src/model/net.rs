@@ -7,7 +7,7 @@
 use candle_core::{D, DType, Device, Result, Tensor, Var};
 use candle_nn::{Linear, VarBuilder, VarMap, linear};
 
-use super::config::{PredictorConfig, Variant};
+use super::config::PredictorConfig;
 use super::lstm::{Lstm, dense, linear_leaky};
 use super::pooling::NormReluMax;
 use crate::dataset::Batch;
@@ -212,11 +212,6 @@ impl Net {
         })
     }
 
-    /// The configuration.
-    pub fn config(&self) -> &PredictorConfig {
-        &self.config
-    }
-
     /// Encodes the ego and its neighbours.
     pub fn encode(&self, batch: &Batch, train: bool) -> Result<Encoded> {
         let slope = self.config.model.leaky_slope;
@@ -386,11 +381,6 @@ impl Net {
             Tensor::new(location, device)?,
             Tensor::new(acceleration, device)?,
         ))
-    }
-
-    /// The variant.
-    pub fn variant(&self) -> Variant {
-        self.config.variant
     }
 }
 

@@ -167,17 +167,9 @@ impl Predictor {
     /// weight (in name order), so that two models differ in it when they predict differently.
     pub fn fingerprint(&self) -> Result<u64, ModelError> {
         let mut hash = Fnv::default();
-        hash.write(
-            serde_json::to_string(&self.config)
-                .unwrap_or_default()
-                .as_bytes(),
-        );
+        hash.write(super::compact_json(&self.config, "the model configuration")?.as_bytes());
         if let Some(anchors) = &self.anchors {
-            hash.write(
-                serde_json::to_string(anchors)
-                    .unwrap_or_default()
-                    .as_bytes(),
-            );
+            hash.write(super::compact_json(anchors, "the anchors")?.as_bytes());
         }
         let data = self
             .varmap
@@ -340,23 +332,14 @@ impl Predictor {
             source,
         })?;
         self.save_weights(&dir.join(WEIGHTS_FILE))?;
-        let write_json = |name: &str, text: String| -> Result<(), ModelError> {
-            let path = dir.join(name);
-            crate::round::write_atomically(&path, text.as_bytes()).map_err(|e| {
-                ModelError::Invalid {
-                    path,
-                    message: e.to_string(),
-                }
-            })
-        };
-        write_json(
-            CONFIG_FILE,
-            serde_json::to_string_pretty(&self.config).unwrap_or_default() + "\n",
+        super::write_model_file(
+            &dir.join(CONFIG_FILE),
+            &super::pretty_json(&self.config, "the model configuration")?,
         )?;
         if let Some(anchors) = &self.anchors {
-            write_json(
-                ANCHORS_FILE,
-                serde_json::to_string_pretty(anchors).unwrap_or_default() + "\n",
+            super::write_model_file(
+                &dir.join(ANCHORS_FILE),
+                &super::pretty_json(anchors, "the anchors")?,
             )?;
         }
         Ok(())

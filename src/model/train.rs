@@ -312,13 +312,8 @@ pub fn train(
         state.optimizer_steps = optimizer.steps();
         predictor.save_weights(&dir.join(CHECKPOINT_WEIGHTS))?;
         optimizer.save(&dir.join(CHECKPOINT_OPTIMIZER))?;
-        let text = serde_json::to_string_pretty(&state).unwrap_or_default();
-        crate::round::write_atomically(&dir.join(CHECKPOINT_STATE), text.as_bytes()).map_err(
-            |e| ModelError::Invalid {
-                path: dir.join(CHECKPOINT_STATE),
-                message: e.to_string(),
-            },
-        )?;
+        let text = super::pretty_json(&state, "the training state")?;
+        super::write_model_file(&dir.join(CHECKPOINT_STATE), text.trim_end())?;
         progress.epoch(&report, kept);
     }
     if weights.is_file() {

@@ -384,7 +384,7 @@ fn replay_into(
         options.baseline.name(),
     );
     rec.send_property("replay", &rerun::TextDocument::new(parameters.clone()))
-        .map_err(|e| VizError::Rerun(e.to_string()))?;
+        .map_err(viz::rerun_error)?;
     let mut review = match mcap {
         Some(path) => Some(foxglove::ReviewMcap::create(
             path,
@@ -517,16 +517,14 @@ fn replay_into(
             }
             // The rows of the road users that left stay in the batcher until flushed: a
             // flush per window bounds the memory by the window (and is deterministic).
-            rec.flush_async()
-                .map_err(|e| VizError::Rerun(e.to_string()))?;
+            rec.flush_async().map_err(viz::rerun_error)?;
             Ok(())
         },
     )?;
     let figures = measure.figures();
     let report_md = report_markdown(&rec, &meta, &figures, &parameters, &measure.cases)?;
     viz::log_report(&rec, viz::REPORT, &report_md)?;
-    rec.flush_blocking()
-        .map_err(|e| VizError::Rerun(e.to_string()))?;
+    rec.flush_blocking().map_err(viz::rerun_error)?;
     drop(rec);
     if let Some(review) = review {
         review.finish()?;

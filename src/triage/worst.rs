@@ -37,9 +37,7 @@ pub fn review_start_s(rank: usize, context_s: f64) -> f64 {
     rank as f64 * (2.0 * context_s + GAP_S)
 }
 
-fn rerun_error(e: impl std::fmt::Display) -> VizError {
-    VizError::Rerun(e.to_string())
-}
+use crate::viz::rerun_error;
 
 fn send_blueprint(rec: &rerun::RecordingStream, live: bool) -> Result<(), VizError> {
     let top = Spatial2DView::new("Worst cases").with_origin("/world");

@@ -62,8 +62,20 @@ const LIVE_FLUSH: std::time::Duration = std::time::Duration::from_millis(100);
 #[derive(Debug, thiserror::Error)]
 pub enum VizError {
     /// The Rerun SDK failed.
-    #[error("rerun: {0}")]
-    Rerun(String),
+    #[error("the Rerun SDK failed")]
+    Rerun(#[source] Box<dyn std::error::Error + Send + Sync + 'static>),
+    /// A viewer URL that is not one.
+    #[error("{url}: not a Rerun viewer URL")]
+    Url {
+        /// The URL.
+        url: String,
+        /// Why.
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync + 'static>,
+    },
+    /// The viewer could not be started.
+    #[error("cannot start the Rerun viewer (`rerun` on PATH)")]
+    Spawn(#[source] Box<dyn std::error::Error + Send + Sync + 'static>),
     /// Nothing answers at the viewer URL.
     #[error("no Rerun viewer answers at {url} (start one with `rerun`, or pass --spawn)")]
     Connect {
@@ -75,8 +87,9 @@ pub enum VizError {
     },
 }
 
-fn rerun_error(e: impl std::fmt::Display) -> VizError {
-    VizError::Rerun(e.to_string())
+/// A Rerun SDK error, kept as the source.
+pub(crate) fn rerun_error(e: impl std::error::Error + Send + Sync + 'static) -> VizError {
+    VizError::Rerun(Box::new(e))
 }
 
 /// A point of the site frame in the y-down 2-D view.
@@ -98,9 +111,10 @@ pub const TRIAGE_APPLICATION: &str = "roundview-triage";
 /// [`CONNECT_TIMEOUT`].
 fn viewer_uri(url: &str) -> Result<rerun::external::re_uri::ProxyUri, VizError> {
     use std::net::ToSocketAddrs as _;
-    let uri: rerun::external::re_uri::ProxyUri = url
-        .parse()
-        .map_err(|e| VizError::Rerun(format!("{url}: not a viewer URL ({e})")))?;
+    let uri: rerun::external::re_uri::ProxyUri = url.parse().map_err(|e| VizError::Url {
+        url: url.to_string(),
+        source: Box::new(e),
+    })?;
     let address = format!("{}:{}", uri.origin.host, uri.origin.port);
     let unreachable = |source| VizError::Connect {
         url: url.to_string(),
@@ -147,7 +161,7 @@ pub fn create(
                 Live::Connect(url) => url.clone(),
                 Live::Spawn => {
                     let spawned = rerun::spawn(&rerun::SpawnOptions::default())
-                        .map_err(|e| VizError::Rerun(format!("cannot start the viewer: {e}")))?;
+                        .map_err(|e| VizError::Spawn(Box::new(e)))?;
                     format!("rerun+http://127.0.0.1:{}/proxy", spawned.port)
                 }
             };
