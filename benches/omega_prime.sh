@@ -17,7 +17,7 @@ cargo build --release --quiet
 roundview="$CARGO_TARGET_DIR/release/roundview"
 work="$(mktemp -d)"
 trap 'rm -rf "$work"' EXIT
-"$roundview" --quiet synth --minutes 15 --seed 7 --out "$work/full" >/dev/null
+"$roundview" --quiet synth --minutes 15 --seed 7 -o "$work/full" >/dev/null
 "$clients_venv/bin/python" benches/keep_classes.py "$work/full/data" "$work/rounD-dataset-v1.0/data" 2 car,van,truck,bicycle
 start=$(date +%s.%N)
 "$omega_venv/bin/omega-prime" from-lxd "$work/rounD-dataset-v1.0" "$work/omega" >"$work/omega.log" 2>&1 || { cat "$work/omega.log"; exit 1; }

@@ -12,7 +12,7 @@ cargo build --release --quiet
 roundview="$CARGO_TARGET_DIR/release/roundview"
 work="$(mktemp -d)"
 trap 'rm -rf "$work"' EXIT
-"$roundview" --quiet synth --minutes 15 --seed 7 --out "$work/data" >/dev/null
+"$roundview" --quiet synth --minutes 15 --seed 7 -o "$work/data" >/dev/null
 "$roundview" --quiet convert "$work/data" -o "$work/02.mcap" >/dev/null
 /usr/bin/time -f "%e %M" -o "$work/replay.time" "$roundview" --quiet replay "$work/02.mcap" --model "$model" -o "$work/02.rrd" > /dev/null
 /usr/bin/time -f "%e %M" -o "$work/triage.time" "$roundview" --quiet triage "$work/02.mcap" --model "$model" -o "$work/triage" > "$work/triage.out"

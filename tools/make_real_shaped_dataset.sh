@@ -14,7 +14,7 @@ cargo build --release --quiet
 roundview="$CARGO_TARGET_DIR/release/roundview"
 jobs="$(nproc)"
 for id in $(seq 0 23); do
-  "$roundview" --quiet synth --minutes "$minutes" --seed $((2000 + id)) --recording-id "$id" --out "$out" >/dev/null &
+  "$roundview" --quiet synth --minutes "$minutes" --seed $((2000 + id)) --recording-id "$id" -o "$out" >/dev/null &
   while [ "$(jobs -r | wc -l)" -ge "$jobs" ]; do wait -n; done
 done
 wait

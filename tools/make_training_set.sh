@@ -8,5 +8,5 @@ cd "$(dirname "$0")/.."
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/roundview-target}"
 cargo build --release --quiet
 for id in $(seq 2 23); do
-  "$CARGO_TARGET_DIR/release/roundview" --quiet synth --minutes 15 --seed $((1000 + id)) --recording-id "$id" --out "$out"
+  "$CARGO_TARGET_DIR/release/roundview" --quiet synth --minutes 15 --seed $((1000 + id)) --recording-id "$id" -o "$out"
 done

@@ -28,7 +28,7 @@ roundview="$CARGO_TARGET_DIR/release/roundview"
 jobs="${JOBS:-1}"
 if [ "$jobs" -gt 1 ]; then export RAYON_NUM_THREADS=1; fi
 printf '%s\n' ${VARIANTS:-3d-a 3d-m 3d 2d} | xargs -P "$jobs" -I{} \
-  "$roundview" --quiet train --data "$data" --variant {} --max-samples-per-epoch "$max" \
+  "$roundview" --quiet train "$data" --variant {} --max-samples-per-epoch "$max" \
   --mse-epochs "${MSE_EPOCHS:-5}" --nll-epochs "${NLL_EPOCHS:-40}" \
-  --decay-epochs "${DECAY_EPOCHS:-5}" --out "$out/{}"
-"$roundview" eval --data "$data" --max-samples 30000 --models "$out/2d,$out/3d,$out/3d-m,$out/3d-a" --json "$out/eval.json"
+  --decay-epochs "${DECAY_EPOCHS:-5}" -o "$out/{}"
+"$roundview" eval "$data" --max-samples 30000 --models "$out/2d,$out/3d,$out/3d-m,$out/3d-a" --json="$out/eval.json"

@@ -14,9 +14,9 @@ use crate::round::RecordingIds;
 /// Arguments of `roundview anchors`.
 #[derive(Debug, Args)]
 pub struct AnchorsArgs {
-    /// A dataset folder (or one recording).
-    #[arg(long)]
-    pub data: PathBuf,
+    /// The dataset.
+    #[command(flatten)]
+    pub data: super::DataArg,
     /// Only these recordings: ids and ranges, e.g. `2-23` or `0,1,5-9`.
     #[arg(long)]
     pub recordings: Option<RecordingIds>,
@@ -24,7 +24,7 @@ pub struct AnchorsArgs {
     #[arg(long)]
     pub location: Option<u32>,
     /// Where to write the anchors (JSON).
-    #[arg(long, short)]
+    #[arg(long = "output", short, alias = "out")]
     pub out: PathBuf,
     /// Also draw them into this PNG.
     #[arg(long)]
@@ -40,13 +40,16 @@ pub fn run(args: AnchorsArgs) -> anyhow::Result<()> {
     let method = MethodConfig::default();
     let training = TrainingConfig::default();
     let recordings = inputs::at_location(
-        inputs::find(std::slice::from_ref(&args.data), args.recordings.as_ref())?,
+        inputs::find(
+            std::slice::from_ref(args.data.path()),
+            args.recordings.as_ref(),
+        )?,
         location,
         "anchors are the maneuvers of one site (--location chooses it)",
         false,
     )?;
     let set = samples_of(&recordings, &site, &method)
-        .with_context(|| format!("failed to read samples from {}", args.data.display()))?;
+        .with_context(|| format!("failed to read samples from {}", args.data.path().display()))?;
     let train = set.indices(Split::Train);
     let anchors = compute_anchors(
         &set,
@@ -56,7 +59,7 @@ pub fn run(args: AnchorsArgs) -> anyhow::Result<()> {
         training.anchor_min_samples,
         training.anchor_keep_fraction,
     )
-    .with_context(|| format!("{}: no anchors", args.data.display()))?;
+    .with_context(|| format!("{}: no anchors", args.data.path().display()))?;
     let json = serde_json::to_string_pretty(&anchors)? + "\n";
     crate::round::write_atomically(&args.out, json.as_bytes())
         .context("failed to write the anchors")?;

@@ -17,9 +17,9 @@ use crate::round::RecordingIds;
 /// Arguments of `roundview eval`.
 #[derive(Debug, Args)]
 pub struct EvalArgs {
-    /// A dataset folder (or one recording).
-    #[arg(long)]
-    pub data: PathBuf,
+    /// The dataset.
+    #[command(flatten)]
+    pub data: super::DataArg,
     /// Only these recordings: ids and ranges, e.g. `2-23` or `0,1,5-9`. A folder run uses
     /// the recordings at the models' location and says which it skipped.
     #[arg(long)]
@@ -33,9 +33,9 @@ pub struct EvalArgs {
     /// Evaluate at most this many samples of the split, evenly spaced (0: all).
     #[arg(long, default_value_t = 0)]
     pub max_samples: usize,
-    /// Also write the figures as JSON here.
-    #[arg(long)]
-    pub json: Option<PathBuf>,
+    /// The figures as JSON.
+    #[command(flatten)]
+    pub json: super::JsonArg,
     /// Two diagnostic rows per model with maneuvers: the mixture mean with the true
     /// acceleration class (name + `a`) and with the true location (name + `l`) in place of
     /// that head's probabilities.
@@ -95,13 +95,16 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     }
     let site = inputs::site_of_location(location, chosen.as_ref())?;
     let recordings = inputs::at_location(
-        inputs::find(std::slice::from_ref(&args.data), args.recordings.as_ref())?,
+        inputs::find(
+            std::slice::from_ref(args.data.path()),
+            args.recordings.as_ref(),
+        )?,
         location,
         "the models are for another location",
         false,
     )?;
     let set = samples_of(&recordings, &site, method)
-        .with_context(|| format!("failed to read samples from {}", args.data.display()))?;
+        .with_context(|| format!("failed to read samples from {}", args.data.path().display()))?;
     let split = match args.split {
         SplitArg::Train => Some(Split::Train),
         SplitArg::Validation => Some(Split::Validation),
@@ -114,7 +117,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     );
     let split_name = split.map_or("all".to_string(), |s| format!("{s:?}").to_lowercase());
     if indices.is_empty() {
-        anyhow::bail!("{}: no {split_name} samples", args.data.display());
+        anyhow::bail!("{}: no {split_name} samples", args.data.path().display());
     }
     let pairs = args
         .compare
@@ -181,10 +184,9 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         ));
     }
     let rows: Vec<Figures> = evaluated.into_iter().map(|(figures, _)| figures).collect();
-    if let Some(path) = &args.json {
-        let json = serde_json::to_string_pretty(&rows)? + "\n";
-        crate::round::write_atomically(path, json.as_bytes())
-            .context("failed to write the JSON figures")?;
+    args.json.emit(&rows)?;
+    if !args.json.text() {
+        return Ok(());
     }
     super::print(&format!(
         "{} {split_name} samples\n{}{comparisons}",

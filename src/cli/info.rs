@@ -13,9 +13,9 @@ use crate::bag::Bag;
 pub struct InfoArgs {
     /// An MCAP file written by `roundview convert`.
     pub input: PathBuf,
-    /// Print JSON instead of text.
-    #[arg(long)]
-    pub json: bool,
+    /// The summary as JSON.
+    #[command(flatten)]
+    pub json: super::JsonArg,
 }
 
 /// Runs `roundview info`.
@@ -25,8 +25,9 @@ pub fn run(args: InfoArgs) -> anyhow::Result<()> {
     }
     let bag = Bag::open(&args.input).context("failed to open the MCAP file")?;
     let info = bag.info().context("failed to read the file's summary")?;
-    if args.json {
-        return super::print(&(serde_json::to_string_pretty(&info)? + "\n"));
+    args.json.emit(&info)?;
+    if !args.json.text() {
+        return Ok(());
     }
     let meta = bag.recording_meta();
     let mut out = String::new();
@@ -96,8 +97,9 @@ fn write_contents(
 /// `info` of an MCAP of highD, inD, exiD or uniD.
 fn family(args: &InfoArgs) -> anyhow::Result<()> {
     let info = crate::bag::family_info(&args.input).context("failed to read the file's summary")?;
-    if args.json {
-        return super::print(&(serde_json::to_string_pretty(&info)? + "\n"));
+    args.json.emit(&info)?;
+    if !args.json.text() {
+        return Ok(());
     }
     let mut out = String::new();
     writeln!(

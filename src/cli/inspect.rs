@@ -29,9 +29,9 @@ pub struct InspectArgs {
     /// that is a warning in the summary).
     #[arg(long)]
     pub strict: bool,
-    /// Print JSON instead of text.
-    #[arg(long)]
-    pub json: bool,
+    /// The summaries as JSON.
+    #[command(flatten)]
+    pub json: super::JsonArg,
     /// Also list the pairs of road users whose boxes overlap (always in the JSON).
     #[arg(long)]
     pub overlaps: bool,
@@ -57,7 +57,7 @@ pub fn run(args: InspectArgs) -> anyhow::Result<()> {
             let (recording, warnings) = inputs::read_family(files, dataset, args.strict)?;
             let mut summary = FamilySummary::of(&recording);
             summary.warnings = warnings.iter().map(ToString::to_string).collect();
-            if !args.json {
+            if args.json.text() {
                 super::print(&summary.to_string())?;
             }
             summaries.push(serde_json::to_value(&summary)?);
@@ -68,7 +68,7 @@ pub fn run(args: InspectArgs) -> anyhow::Result<()> {
         let site = Site::for_location(recording.meta.location_id, chosen.as_ref());
         let mut summary = summarize(recording, site.as_ref(), method.acceleration_threshold_mps2);
         summary.warnings = reading.warnings.iter().map(ToString::to_string).collect();
-        if !args.json {
+        if args.json.text() {
             super::print(&summary.to_string())?;
             if args.overlaps {
                 super::print(&overlaps_table(&summary.overlaps))?;
@@ -76,8 +76,5 @@ pub fn run(args: InspectArgs) -> anyhow::Result<()> {
         }
         summaries.push(serde_json::to_value(&summary)?);
     }
-    if args.json {
-        super::print(&(serde_json::to_string_pretty(&summaries)? + "\n"))?;
-    }
-    Ok(())
+    args.json.emit(&summaries)
 }

@@ -155,6 +155,70 @@ pub(crate) fn progress_bar(enabled: bool, message: &str) -> Option<indicatif::Pr
     })
 }
 
+/// The dataset a command reads: a positional input, as everywhere else (`--data DATA`, the
+/// older spelling, still works).
+#[derive(Debug, Clone, clap::Args)]
+#[group(required = true, multiple = false)]
+pub struct DataArg {
+    /// A dataset folder (or one recording).
+    #[arg(value_name = "DATA")]
+    input: Option<PathBuf>,
+    /// The same as an option (hidden: the older spelling).
+    #[arg(long = "data", hide = true)]
+    flag: Option<PathBuf>,
+}
+
+impl DataArg {
+    /// The dataset's path.
+    pub fn path(&self) -> &PathBuf {
+        // clap's group makes exactly one of them present.
+        self.input
+            .as_ref()
+            .or(self.flag.as_ref())
+            .expect("a dataset path")
+    }
+}
+
+/// `--json[=FILE]`, as every command that prints figures takes it: JSON on stdout instead
+/// of the text when no file is given, or the text and the JSON written to FILE (with `=`, so
+/// that `--json INPUT` stays the flag and an input).
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct JsonArg {
+    /// Print JSON instead of the text, or with FILE also write it there.
+    #[arg(long = "json", num_args = 0..=1, require_equals = true, value_name = "FILE")]
+    pub json: Option<Option<PathBuf>>,
+}
+
+impl JsonArg {
+    /// Whether the text is printed (not when JSON goes to stdout).
+    pub fn text(&self) -> bool {
+        !matches!(self.json, Some(None))
+    }
+
+    /// Sends `value` where `--json` says, if it was given.
+    pub fn emit(&self, value: &impl serde::Serialize) -> anyhow::Result<()> {
+        let Some(target) = &self.json else {
+            return Ok(());
+        };
+        let text = serde_json::to_string_pretty(value)? + "\n";
+        match target {
+            None => print(&text),
+            Some(path) => crate::round::write_atomically(path, text.as_bytes())
+                .context("failed to write the JSON"),
+        }
+    }
+}
+
+/// Prints `line` to stderr above `bar`: through the bar while it is drawn, directly when
+/// there is none or it is hidden (stderr is not a terminal: indicatif's own `println` would
+/// print nothing there, and `2>log` or nohup runs would lose the line).
+pub(crate) fn say(bar: &Option<indicatif::ProgressBar>, line: &str) {
+    match bar {
+        Some(bar) if !bar.is_hidden() => bar.println(line),
+        _ => eprintln!("{line}"),
+    }
+}
+
 /// A progress callback (done, in all) that moves `bar`, when there is one.
 pub(crate) fn report_to(bar: &Option<indicatif::ProgressBar>) -> impl FnMut(u64, u64) + '_ {
     move |done, total| {

@@ -25,9 +25,9 @@ pub struct ReplayArgs {
     /// as .json.
     #[arg(long, short)]
     pub output: PathBuf,
-    /// Also write the review MCAP (the scene and the predictions for Foxglove): to FILE, or
-    /// without one beside the .rrd (XX.mcap in a folder).
-    #[arg(long, num_args = 0..=1, value_name = "FILE")]
+    /// Also write the review MCAP (the scene and the predictions for Foxglove): to FILE
+    /// (`--mcap=FILE`), or without one beside the .rrd (XX.mcap in a folder).
+    #[arg(long, num_args = 0..=1, require_equals = true, value_name = "FILE")]
     pub mcap: Option<Option<PathBuf>>,
     /// First frame.
     #[arg(long)]
@@ -58,14 +58,22 @@ pub struct ReplayArgs {
     pub live: super::LiveArgs,
 }
 
-/// The shipped default model.
-pub fn default_model() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets/models/3d-a")
+/// The shipped default model (embedded in the binary, written out on first use).
+pub fn default_model() -> anyhow::Result<PathBuf> {
+    crate::shipped::default_model().context("failed to provide the shipped model")
+}
+
+/// `--model`, or the shipped default model.
+pub fn model_or_default(model: &Option<PathBuf>) -> anyhow::Result<PathBuf> {
+    match model {
+        Some(dir) => Ok(dir.clone()),
+        None => default_model(),
+    }
 }
 
 /// Runs `roundview replay`.
 pub fn run(args: ReplayArgs, progress: bool) -> anyhow::Result<()> {
-    let model = args.model.clone().unwrap_or_else(default_model);
+    let model = model_or_default(&args.model)?;
     let predictor = Predictor::load(&model)
         .with_context(|| format!("failed to load the model {}", model.display()))?;
     let paths = super::triage::mcap_files(&args.inputs)?;
@@ -73,7 +81,7 @@ pub fn run(args: ReplayArgs, progress: bool) -> anyhow::Result<()> {
     let several = paths.len() > 1 || target == Target::Folder;
     if several && matches!(args.mcap, Some(Some(_))) {
         anyhow::bail!(
-            "--mcap FILE names one file, but {} recordings are replayed into a folder: pass --mcap without a file to write XX.mcap beside each XX.rrd",
+            "--mcap=FILE names one file, but {} recordings are replayed into a folder: pass --mcap without a file to write XX.mcap beside each XX.rrd",
             paths.len()
         );
     }

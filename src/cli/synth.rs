@@ -31,7 +31,7 @@ pub struct SynthArgs {
     #[arg(long, default_value_t = 1.0)]
     pub flow_scale: f64,
     /// Output folder: the files go to OUT/data/XX_*.
-    #[arg(long, short)]
+    #[arg(long = "output", short, alias = "out")]
     pub out: PathBuf,
 }
 

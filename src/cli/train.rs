@@ -17,9 +17,9 @@ use crate::round::RecordingIds;
 /// Arguments of `roundview train`.
 #[derive(Debug, Args)]
 pub struct TrainArgs {
-    /// A dataset folder (or one recording).
-    #[arg(long)]
-    pub data: PathBuf,
+    /// The dataset.
+    #[command(flatten)]
+    pub data: super::DataArg,
     /// Only these recordings: ids and ranges, e.g. `2-23` or `0,1,5-9`.
     #[arg(long)]
     pub recordings: Option<RecordingIds>,
@@ -31,7 +31,7 @@ pub struct TrainArgs {
     #[arg(long, value_enum, default_value = "3d-a")]
     pub variant: Variant,
     /// The model directory to write.
-    #[arg(long, short)]
+    #[arg(long = "output", short, alias = "out")]
     pub out: PathBuf,
     /// A configuration (JSON, the fields of config.json) to start from.
     #[arg(long)]
@@ -97,10 +97,7 @@ impl TrainProgress for Bar {
     }
 
     fn note(&mut self, message: &str) {
-        match &self.0 {
-            Some(bar) => bar.println(message),
-            None => eprintln!("{message}"),
-        }
+        super::say(&self.0, message);
     }
 
     fn epoch(&mut self, report: &EpochReport, kept: bool) {
@@ -115,10 +112,7 @@ impl TrainProgress for Bar {
             report.samples_per_s,
             if kept { "  (kept)" } else { "" }
         );
-        match &self.0 {
-            Some(bar) => bar.println(line),
-            None => eprintln!("{line}"),
-        }
+        super::say(&self.0, &line);
     }
 }
 
@@ -159,13 +153,16 @@ pub fn run(args: TrainArgs, progress: bool) -> anyhow::Result<()> {
     }
     config.location_id = location;
     let recordings = inputs::at_location(
-        inputs::find(std::slice::from_ref(&args.data), args.recordings.as_ref())?,
+        inputs::find(
+            std::slice::from_ref(args.data.path()),
+            args.recordings.as_ref(),
+        )?,
         location,
         "a model learns the maneuvers of one site (--location chooses it)",
         false,
     )?;
     let set = samples_of(&recordings, &site, &config.method)
-        .with_context(|| format!("failed to read samples from {}", args.data.display()))?;
+        .with_context(|| format!("failed to read samples from {}", args.data.path().display()))?;
     let (train_n, validation_n, test_n) = (
         set.indices(Split::Train).len(),
         set.indices(Split::Validation).len(),

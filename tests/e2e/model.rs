@@ -92,14 +92,13 @@ fn anchors_train_and_eval_run_end_to_end() {
     let model_dir = model.to_str().unwrap();
     let figures = dir.path().join("eval.json");
     let eval = |extra: &[&str]| {
+        let json_arg = format!("--json={}", figures.display());
         let mut args = vec![
             "eval",
-            "--data",
             &data,
             "--models",
             model.to_str().unwrap(),
-            "--json",
-            figures.to_str().unwrap(),
+            &json_arg,
         ];
         args.extend_from_slice(extra);
         run_ok(&args)

@@ -208,9 +208,36 @@ fn bad_replay_inputs_are_clear_errors_without_partial_output() {
 
 #[test]
 fn the_demo_replays_the_embedded_recording_through_the_shipped_model() {
+    // As an installed binary runs it: copied out of the build, started in another folder,
+    // with a home of its own; the model and the recording come from inside the binary.
     let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("demo");
-    let stdout = run_ok(&["demo", "--out", out.to_str().unwrap()]);
+    let bin = dir.path().join("bin/roundview");
+    std::fs::create_dir_all(bin.parent().unwrap()).unwrap();
+    std::fs::copy(env!("CARGO_BIN_EXE_roundview"), &bin).unwrap();
+    let (home, elsewhere) = (dir.path().join("home"), dir.path().join("elsewhere"));
+    std::fs::create_dir_all(&elsewhere).unwrap();
+    let output = Command::new(&bin)
+        .env_clear()
+        .env("HOME", &home)
+        .current_dir(&elsewhere)
+        .args(["--quiet", "demo", "-o", "demo"])
+        .output()
+        .unwrap();
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&output.stdout).into_owned();
+    let out = elsewhere.join("demo");
+    let shipped: Vec<_> = std::fs::read_dir(home.join(".cache/roundview"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    assert!(
+        shipped.len() == 1 && shipped[0].starts_with("shipped-"),
+        "{shipped:?}"
+    );
     assert!(
         stdout.contains("replayed recording 02, frames 0..=4500"),
         "{stdout}"
@@ -224,6 +251,7 @@ fn the_demo_replays_the_embedded_recording_through_the_shipped_model() {
         "demo.mcap",
         "demo.rrd",
         "demo.json",
+        "review.mcap",
         "triage/report.md",
         "triage/worst.rrd",
         "triage/metrics.parquet",
@@ -506,7 +534,8 @@ fn replay_writes_the_review_mcap_beside_the_rrd_and_refuses_unknown_outputs() {
     assert!(rrd.is_file() && rrd.with_extension("mcap").is_file());
     let named = dir.path().join("named.mcap");
     let rrd2 = dir.path().join("r2.rrd");
-    replay(&rrd2, &["--to-s", "8", "--mcap", named.to_str().unwrap()]);
+    let named_arg = format!("--mcap={}", named.display());
+    replay(&rrd2, &["--to-s", "8", &named_arg]);
     assert!(rrd2.is_file() && named.is_file());
 
     let png = dir.path().join("x.png");

@@ -82,7 +82,7 @@ fn the_simulator_writes_vehicles_and_vulnerable_road_users() {
 fn bad_synth_arguments_are_clear_errors() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().to_str().unwrap();
-    let stderr = run_err(&["synth", "--minutes", "0", "--out", out]);
+    let stderr = run_err(&["synth", "--minutes", "0", "--output", out]);
     assert!(stderr.contains("--minutes"), "{stderr}");
     let stderr = run_err(&["synth", "--site", "/no/such/site.toml", "--out", out]);
     assert!(stderr.contains("/no/such/site.toml"), "{stderr}");
