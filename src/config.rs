@@ -44,6 +44,47 @@ impl AccelerationClass {
     }
 }
 
+/// A maneuver of the method: a location class (0-based: location class `location + 1` of the
+/// zones) and an acceleration class (0 constant speed, 1 slowing down, 2 speeding up), and
+/// its mode index `k = acceleration * locations + location`, the one encoding of the anchors,
+/// the modes and the maneuver probabilities.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Mode {
+    /// Location class, 0-based.
+    pub location: usize,
+    /// Acceleration class index.
+    pub acceleration: usize,
+}
+
+impl Mode {
+    /// The maneuver of mode `k` among `locations` location classes.
+    pub fn of(k: usize, locations: usize) -> Mode {
+        Mode {
+            location: k % locations,
+            acceleration: k / locations,
+        }
+    }
+
+    /// Its mode index among `locations` location classes.
+    pub fn index(self, locations: usize) -> usize {
+        self.acceleration * locations + self.location
+    }
+
+    /// Its location class as the zones number it, 1-based.
+    pub fn location_class(self) -> u8 {
+        self.location as u8 + 1
+    }
+}
+
+/// The index of the largest value (the last of equal ones; 0 for none).
+pub fn argmax(values: &[f32]) -> usize {
+    values
+        .iter()
+        .enumerate()
+        .max_by(|a, b| a.1.total_cmp(b.1))
+        .map_or(0, |(i, _)| i)
+}
+
 /// The sample and label conventions of the method.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -62,6 +103,24 @@ pub struct MethodConfig {
     pub num_locations: usize,
     /// Number of acceleration classes.
     pub num_acceleration_classes: usize,
+    /// Frame rate of the recordings the steps are counted in (RounD's 25 Hz). Written to a
+    /// model's config.json only when it is another, so the shipped files keep their bytes.
+    #[serde(skip_serializing_if = "is_round_frame_rate")]
+    pub frame_rate_hz: f64,
+}
+
+/// RounD's frame rate, Hz.
+const ROUND_FRAME_RATE_HZ: f64 = 25.0;
+
+fn is_round_frame_rate(hz: &f64) -> bool {
+    *hz == ROUND_FRAME_RATE_HZ
+}
+
+impl MethodConfig {
+    /// Seconds per sample step (0.16 s: 4 frames at 25 Hz).
+    pub fn step_s(&self) -> f64 {
+        self.downsample as f64 / self.frame_rate_hz
+    }
 }
 
 impl Default for MethodConfig {
@@ -74,6 +133,7 @@ impl Default for MethodConfig {
             acceleration_threshold_mps2: 0.2,
             num_locations: 8,
             num_acceleration_classes: 3,
+            frame_rate_hz: ROUND_FRAME_RATE_HZ,
         }
     }
 }
@@ -81,6 +141,25 @@ impl Default for MethodConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_mode_index_encodes_its_maneuver_once() {
+        for k in 0..24 {
+            let mode = Mode::of(k, 8);
+            assert_eq!(mode.index(8), k);
+            assert!(mode.location < 8 && mode.acceleration < 3);
+        }
+        assert_eq!(
+            Mode::of(19, 8),
+            Mode {
+                location: 3,
+                acceleration: 2
+            }
+        );
+        assert_eq!(Mode::of(19, 8).location_class(), 4);
+        assert_eq!(argmax(&[0.1, 0.7, 0.7, 0.2]), 2);
+        assert_eq!(argmax(&[]), 0);
+    }
 
     #[test]
     fn acceleration_classes_split_at_the_threshold() {

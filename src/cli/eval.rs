@@ -132,7 +132,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     if !pairs.is_empty() && args.resamples == 0 {
         anyhow::bail!("--resamples 0: the bootstrap of --compare needs at least one resample");
     }
-    let step_s = method.downsample as f64 / 25.0;
+    let step_s = method.step_s();
     let mut evaluated = Vec::new();
     for predictor in &predictors {
         evaluated.extend(evaluate_model_per_sample(

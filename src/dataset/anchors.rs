@@ -236,8 +236,8 @@ pub fn render_anchors_png(anchors: &Anchors) -> Result<Vec<u8>, String> {
         }
     }
     for (k, trajectory) in anchors.trajectories.iter().enumerate() {
-        let location = (k % anchors.num_locations) as u8 + 1;
-        let acceleration = k / anchors.num_locations;
+        let mode = crate::config::Mode::of(k, anchors.num_locations);
+        let (location, acceleration) = (mode.location_class(), mode.acceleration);
         let rgb = crate::style::location_color(Some(location));
         let mut paint = Paint::default();
         paint.set_color(Color::from_rgba8(rgb[0], rgb[1], rgb[2], 230));

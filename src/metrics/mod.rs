@@ -6,6 +6,7 @@
 
 use serde::Serialize;
 
+use crate::config::Mode;
 use crate::model::Prediction;
 
 mod bootstrap;
@@ -428,19 +429,13 @@ pub fn evaluate_model_per_sample(
             let nll = mixture_nll(&prediction, b, &truth, &mask);
             main.add_nll(nll);
             if multimodal {
-                let argmax = |v: &[f32]| {
-                    v.iter()
-                        .enumerate()
-                        .max_by(|a, b| a.1.total_cmp(b.1))
-                        .map_or(0, |(i, _)| i)
-                };
-                let accelerations = prediction.acceleration.len() / prediction.batch;
-                let l = argmax(&prediction.location[b * locations..(b + 1) * locations]);
-                let a =
-                    argmax(&prediction.acceleration[b * accelerations..(b + 1) * accelerations]);
+                let chosen = prediction.map_maneuver(b).unwrap_or(Mode {
+                    location: 0,
+                    acceleration: 0,
+                });
                 let right = (
-                    l == usize::from(set.location[i]),
-                    a == usize::from(set.acceleration[i]),
+                    chosen.location == usize::from(set.location[i]),
+                    chosen.acceleration == usize::from(set.acceleration[i]),
                 );
                 main.add_maneuver(right.0, right.1);
                 if let Some((with_acceleration, with_location)) = &mut given {
@@ -462,8 +457,11 @@ pub fn evaluate_model_per_sample(
                     );
                 }
                 if let Some(true_mode) = &mut true_mode {
-                    let k =
-                        usize::from(set.acceleration[i]) * locations + usize::from(set.location[i]);
+                    let k = Mode {
+                        location: usize::from(set.location[i]),
+                        acceleration: usize::from(set.acceleration[i]),
+                    }
+                    .index(locations);
                     true_mode.add(&modes[k], &modes, &truth, &mask);
                 }
                 if let Some(map) = &mut map {

@@ -375,8 +375,10 @@ impl Net {
             self.config.method.num_locations,
             self.config.method.num_acceleration_classes,
         );
-        let location: Vec<u32> = (0..l * a).map(|k| (k % l) as u32).collect();
-        let acceleration: Vec<u32> = (0..l * a).map(|k| (k / l) as u32).collect();
+        let modes: Vec<crate::config::Mode> =
+            (0..l * a).map(|k| crate::config::Mode::of(k, l)).collect();
+        let location: Vec<u32> = modes.iter().map(|m| m.location as u32).collect();
+        let acceleration: Vec<u32> = modes.iter().map(|m| m.acceleration as u32).collect();
         Ok((
             Tensor::new(location, device)?,
             Tensor::new(acceleration, device)?,

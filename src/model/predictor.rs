@@ -82,19 +82,31 @@ impl Prediction {
 
     /// The most probable mode: argmax location with argmax acceleration (3D-A-P).
     pub fn map_mode(&self, b: usize, locations: usize) -> usize {
+        self.map_maneuver(b).map_or(0, |mode| mode.index(locations))
+    }
+
+    /// The location head's probabilities of sample b (empty without maneuvers).
+    pub fn location_probabilities(&self, b: usize) -> &[f32] {
+        let l = self.location.len() / self.batch.max(1);
+        &self.location[b * l..(b + 1) * l]
+    }
+
+    /// The acceleration head's probabilities of sample b (empty without maneuvers).
+    pub fn acceleration_probabilities(&self, b: usize) -> &[f32] {
+        let a = self.acceleration.len() / self.batch.max(1);
+        &self.acceleration[b * a..(b + 1) * a]
+    }
+
+    /// The heads' choice for sample b: argmax location with argmax acceleration; None for
+    /// models without maneuvers.
+    pub fn map_maneuver(&self, b: usize) -> Option<crate::config::Mode> {
         if self.location.is_empty() {
-            return 0;
+            return None;
         }
-        let argmax = |v: &[f32]| {
-            v.iter()
-                .enumerate()
-                .max_by(|a, b| a.1.total_cmp(b.1))
-                .map_or(0, |(i, _)| i)
-        };
-        let accelerations = self.acceleration.len() / self.batch;
-        let l = argmax(&self.location[b * locations..(b + 1) * locations]);
-        let a = argmax(&self.acceleration[b * accelerations..(b + 1) * accelerations]);
-        a * locations + l
+        Some(crate::config::Mode {
+            location: crate::config::argmax(self.location_probabilities(b)),
+            acceleration: crate::config::argmax(self.acceleration_probabilities(b)),
+        })
     }
 
     /// The mixture mean of sample b with one head's probabilities replaced by the truth
@@ -114,7 +126,10 @@ impl Prediction {
         };
         let weights: Vec<f32> = (0..self.modes)
             .map(|k| {
-                let (a, l) = (k / locations, k % locations);
+                let crate::config::Mode {
+                    location: l,
+                    acceleration: a,
+                } = crate::config::Mode::of(k, locations);
                 one_hot(true_location, l, self.location[b * locations + l])
                     * one_hot(
                         true_acceleration,

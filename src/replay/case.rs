@@ -97,6 +97,16 @@ pub(crate) struct Context<'a> {
     pub site: &'a Site,
 }
 
+/// The name of a predictor's main figures row: its mixture mean (3D-A-W for the anchor
+/// model, whose 3D-A-P row comes first), else the variant's name.
+pub(crate) fn main_figures_name(predictor: &Predictor) -> String {
+    let variant = predictor.config.variant;
+    match variant.uses_anchors() {
+        true => "3D-A-W".to_string(),
+        false => variant.name().to_string(),
+    }
+}
+
 /// The figures of a replay as they accumulate, and its cases.
 pub(crate) struct Measure {
     pub main: Accumulator,
@@ -107,29 +117,18 @@ pub(crate) struct Measure {
     locations: usize,
 }
 
-fn argmax(v: &[f32]) -> usize {
-    v.iter()
-        .enumerate()
-        .max_by(|a, b| a.1.total_cmp(b.1))
-        .map_or(0, |(i, _)| i)
-}
-
 impl Measure {
     /// Empty figures for `predictor` and `baseline`.
     pub fn new(predictor: &Predictor, baseline: Baseline) -> Measure {
         let method = &predictor.config.method;
-        let step_s = method.downsample as f64 / 25.0;
+        let step_s = method.step_s();
         let steps = method.future_steps;
         let variant = predictor.config.variant;
         let heading = variant.dims() == 3;
-        let (main_name, map) = if variant.uses_anchors() {
-            (
-                "3D-A-W".to_string(),
-                Some(Accumulator::new("3D-A-P", steps, step_s, heading)),
-            )
-        } else {
-            (variant.name().to_string(), None)
-        };
+        let main_name = main_figures_name(predictor);
+        let map = variant
+            .uses_anchors()
+            .then(|| Accumulator::new("3D-A-P", steps, step_s, heading));
         Measure {
             main: Accumulator::new(&main_name, steps, step_s, heading),
             map,
@@ -189,12 +188,10 @@ impl Measure {
         }
         let (true_location, true_acceleration) = (set.location[i], set.acceleration[i]);
         let mut heads = None;
-        if !prediction.location.is_empty() {
-            let l = self.locations;
-            let a = prediction.acceleration.len() / prediction.batch;
-            let location = &prediction.location[b * l..(b + 1) * l];
-            let acceleration = &prediction.acceleration[b * a..(b + 1) * a];
-            let (pl, pa) = (argmax(location), argmax(acceleration));
+        if let Some(chosen) = prediction.map_maneuver(b) {
+            let location = prediction.location_probabilities(b);
+            let acceleration = prediction.acceleration_probabilities(b);
+            let (pl, pa) = (chosen.location, chosen.acceleration);
             let right = (
                 pl == usize::from(true_location),
                 pa == usize::from(true_acceleration),

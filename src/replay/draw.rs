@@ -133,7 +133,8 @@ impl Drawing {
             .map(|&m| {
                 let p = probabilities[m];
                 let alpha = (60.0 + 195.0 * f64::from(p).sqrt()).min(255.0) as u8;
-                let rgb = crate::style::location_color(Some((m % locations) as u8 + 1));
+                let mode = crate::config::Mode::of(m, locations);
+                let rgb = crate::style::location_color(Some(mode.location_class()));
                 let pen = Pen {
                     rgb,
                     alpha,

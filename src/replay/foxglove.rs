@@ -377,12 +377,15 @@ impl ReviewMcap {
                     "fde_m": case.errors.fde_m,
                     "ade_m": case.errors.ade_m,
                     "nll": case.nll,
-                    "modes": ego.modes.iter().map(|m| serde_json::json!({
-                        "k": m.k,
-                        "location": m.k % locations + 1,
-                        "acceleration": m.k / locations,
-                        "probability": m.probability,
-                    })).collect::<Vec<_>>(),
+                    "modes": ego.modes.iter().map(|m| {
+                        let mode = crate::config::Mode::of(m.k, locations);
+                        serde_json::json!({
+                            "k": m.k,
+                            "location": mode.location_class(),
+                            "acceleration": mode.acceleration,
+                            "probability": m.probability,
+                        })
+                    }).collect::<Vec<_>>(),
                     "probabilities": ego.probabilities,
                 })
             })

@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 
 pub use case::CaseRecord;
-pub(crate) use case::{Context, Measure};
+pub(crate) use case::{Context, Measure, main_figures_name};
 pub(crate) use draw::{Drawing, log_road_users};
 pub use foxglove::{MODES_TOPIC, REPLAY_RECORD, RMSE_TOPIC};
 pub(crate) use window::{HISTORY_MARGIN_FRAMES, TrackLabels, window_recording};
@@ -188,7 +188,7 @@ fn for_each_window(
     let (first, last) = frame_range(bag, predictor, options)?;
     let method = &predictor.config.method;
     let tracks_meta = bag.tracks_meta()?;
-    let labels = TrackLabels::of(bag, &tracks_meta, site, method)?;
+    let labels = TrackLabels::of(bag, &tracks_meta, site)?;
     let window = options.window_frames.max(options.rate_frames);
     let total = u64::from(last - first + 1);
     let keep = |m: &crate::dataset::SampleMeta| {

@@ -2,7 +2,7 @@
 
 use crate::bag::{Bag, BagError};
 use crate::config::MethodConfig;
-use crate::dataset::{RowLabels, SampleSet, label_rows, samples_labelled};
+use crate::dataset::{RowLabels, SampleSet, TrackZones, label_rows, samples_labelled};
 use crate::round::{Recording, TrackMeta, Tracks};
 use crate::site::Site;
 
@@ -73,24 +73,38 @@ pub(crate) struct TrackLabels {
 }
 
 impl TrackLabels {
-    /// Reads the positions of the whole recording once and labels every track.
+    /// Reads the positions of the whole recording once, frame by frame, and labels every
+    /// track: a few bytes a row are kept, never the recording, so a replay's memory stays
+    /// bounded by its window.
     pub(crate) fn of(
         bag: &Bag,
         tracks_meta: &[TrackMeta],
         site: &Site,
-        method: &MethodConfig,
     ) -> Result<TrackLabels, BagError> {
-        let whole = window_recording(bag, tracks_meta, 0, bag.recording_meta().last_frame())?;
-        let labels = label_rows(&whole, site, method);
-        let tracks = whole
-            .tracks_meta
+        let mut zones: Vec<TrackZones> = vec![TrackZones::default(); tracks_meta.len()];
+        for frame in bag.frames(None) {
+            let frame = frame?;
+            for (i, &track_id) in frame.track_id.iter().enumerate() {
+                let Some(track) = zones.get_mut(track_id as usize) else {
+                    continue;
+                };
+                let vru = tracks_meta[track_id as usize].class.is_vru();
+                track.push(
+                    site,
+                    (frame.x_center[i], frame.y_center[i]),
+                    frame.length[i],
+                    vru,
+                );
+            }
+        }
+        let tracks = tracks_meta
             .iter()
-            .zip(&whole.track_rows)
-            .map(|(meta, rows)| {
-                let (entry, exit) = site.route_of(labels.zone[rows.clone()].iter().copied());
+            .zip(&zones)
+            .map(|(meta, track)| {
+                let (entry, exit) = site.route_of(track.zones().iter().copied());
                 TrackFacts {
                     initial_frame: meta.initial_frame,
-                    location: labels.location[rows.clone()].to_vec(),
+                    location: track.location_classes(site),
                     entry_arm: entry.map(str::to_string),
                     exit_arm: exit.map(str::to_string),
                 }

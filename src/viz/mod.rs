@@ -267,8 +267,8 @@ pub fn log_anchor_legend(
     let mut colors = Vec::new();
     let mut labels = Vec::new();
     for (k, trajectory) in anchors.trajectories.iter().enumerate() {
-        let location = (k % anchors.num_locations) as u8 + 1;
-        let acceleration = k / anchors.num_locations;
+        let mode = crate::config::Mode::of(k, anchors.num_locations);
+        let (location, acceleration) = (mode.location_class(), mode.acceleration);
         strips.push(
             std::iter::once(view_point(origin[0], origin[1]))
                 .chain(trajectory.iter().map(|p| {
