@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use polars::prelude::*;
 
 use super::group::Grouping;
-use super::report::maneuver_name;
+use super::names::maneuver_name;
 use super::{Input, TableError, TriageError, TriageOptions, io_error, measure};
 use crate::model::Predictor;
 use crate::replay::CaseRecord;

@@ -5,6 +5,7 @@
 
 mod compare;
 mod group;
+mod names;
 mod plot;
 mod report;
 mod select;
@@ -211,12 +212,7 @@ pub fn triage(
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<TriageReport, TriageError> {
     let measured = measure(inputs, predictor, options, progress)?;
-    let model = measured
-        .figures
-        .iter()
-        .rev()
-        .nth(1)
-        .map_or("model".to_string(), |f| f.name.clone());
+    let model = crate::replay::main_figures_name(predictor);
     let cases = measured.cases;
     let selected: Vec<usize> = (0..cases.len())
         .filter(|&i| options.filter.accepts(&cases[i]))

@@ -4,27 +4,12 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use super::group::GroupStats;
+use super::names::{maneuver_name, predicted_name};
 use super::plot;
 use super::{Input, TriageError, TriageOptions, TriageReport};
 use crate::config::AccelerationClass;
 use crate::metrics::table;
 use crate::replay::CaseRecord;
-
-/// A maneuver in words: location class and acceleration class.
-pub(crate) fn maneuver_name(location: u8, acceleration: u8) -> String {
-    let a = AccelerationClass::ALL
-        .get(usize::from(acceleration))
-        .map_or("?", |c| c.as_str());
-    format!("L{location} {a}")
-}
-
-/// The predicted maneuver of a case in words ("-" without maneuver heads).
-pub(crate) fn predicted_name(case: &CaseRecord) -> String {
-    match (case.predicted_location, case.predicted_acceleration) {
-        (Some(l), Some(a)) => maneuver_name(l, a),
-        _ => "-".to_string(),
-    }
-}
 
 fn cell(v: f64) -> String {
     if v.is_finite() {

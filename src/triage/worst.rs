@@ -10,7 +10,7 @@ use rerun::blueprint::{
     StateTimelineView, TextDocumentView, Vertical, components::PanelState,
 };
 
-use super::report::{maneuver_name, predicted_name};
+use super::names::{maneuver_name, predicted_name};
 use super::{Input, TriageError, TriageOptions, io_error};
 use crate::model::Predictor;
 use crate::replay::{
@@ -153,7 +153,7 @@ pub(crate) fn write(
                     .map_err(crate::replay::ReplayError::from)?;
                 if labels[k].is_none() {
                     labels[k] = Some(
-                        TrackLabels::of(bag, &tracks_meta, &input.site, &predictor.config.method)
+                        TrackLabels::of(bag, &tracks_meta, &input.site)
                             .map_err(crate::replay::ReplayError::from)?,
                     );
                 }
