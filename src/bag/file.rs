@@ -171,6 +171,19 @@ impl McapFile {
             "" => compressed.into_owned(),
             other => return Err(damaged(format!("unsupported compression `{other}`"))),
         };
+        // The chunk's pages leave the process's memory (they stay in the page cache), so a
+        // long recording read chunk by chunk keeps about one chunk of it resident.
+        #[cfg(unix)]
+        // SAFETY: the mapping is read-only and of a file; nothing refers into these pages
+        // any more (the chunk is decompressed or copied), and an access would read them
+        // back from the file.
+        unsafe {
+            let _ = self.data.unchecked_advise_range(
+                memmap2::UncheckedAdvice::DontNeed,
+                start,
+                end - start,
+            );
+        }
         if records.len() != size {
             return Err(damaged(format!(
                 "{} bytes uncompressed, its header says {size}",

@@ -53,6 +53,41 @@ pub fn label_rows(recording: &Recording, site: &Site, config: &MethodConfig) -> 
     }
 }
 
+/// The labels of one track as its rows arrive in frame order, without the track's other
+/// columns: what a replay needs of whole tracks with memory of a few bytes a row.
+#[derive(Debug, Clone, Default)]
+pub struct TrackZones {
+    zone: Vec<Option<ZoneId>>,
+    kept: Vec<bool>,
+}
+
+impl TrackZones {
+    /// Adds the track's next row: at (x, y), `length_m` long, of a vulnerable road user or
+    /// not (the method keeps no VRU row).
+    pub fn push(&mut self, site: &Site, (x_m, y_m): (f64, f64), length_m: f64, vru: bool) {
+        let zone = site.zone_at(x_m, y_m);
+        self.zone.push(zone);
+        self.kept
+            .push(!vru && keeps(site, zone, x_m, y_m, length_m));
+    }
+
+    /// The zone of every row, in order.
+    pub fn zones(&self) -> &[Option<ZoneId>] {
+        &self.zone
+    }
+
+    /// The location class of every row (0 for rows not kept), as [`label_rows`] gives it on
+    /// the whole recording.
+    pub fn location_classes(&self, site: &Site) -> Vec<u8> {
+        let kept_rows: Vec<usize> = (0..self.kept.len()).filter(|&r| self.kept[r]).collect();
+        let mut location = vec![0u8; self.kept.len()];
+        for (row, class) in location_classes(site, &kept_rows, &self.zone) {
+            location[row] = class;
+        }
+        location
+    }
+}
+
 /// Whether the method keeps a vehicle row in `zone` at (x, y).
 fn keeps(site: &Site, zone: Option<ZoneId>, x_m: f64, y_m: f64, length_m: f64) -> bool {
     let Some(zone) = zone else { return false };

@@ -9,7 +9,7 @@ mod samples;
 
 pub use anchors::{AnchorError, Anchors, compute_anchors, render_anchors_png};
 pub use batch::{Batch, make_batch};
-pub use labels::{EXCLUDED_ZONES, RowLabels, label_rows};
+pub use labels::{EXCLUDED_ZONES, RowLabels, TrackZones, label_rows};
 pub use samples::{
     SampleMeta, SampleSet, Split, samples, samples_labelled, split_of_tracks, wrap_angle,
 };

@@ -145,6 +145,12 @@ impl Accumulator {
         &self.errors_at_m
     }
 
+    /// Forgets the per-sample errors kept so far (the figures keep counting them): a long
+    /// run that needs only the figures keeps its memory bounded.
+    pub fn forget_sample_errors(&mut self) {
+        self.errors_at_m.clear();
+    }
+
     /// An empty accumulator with the same horizons and conventions, named `name`.
     pub fn empty_like(&self, name: &str) -> Accumulator {
         Accumulator::new(name, self.steps, self.step_s, self.heading_term)

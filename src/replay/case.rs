@@ -57,9 +57,6 @@ pub struct CaseRecord {
     pub nll: f64,
     /// The baseline's errors.
     pub baseline_errors: SampleErrors,
-    /// The mixture mean and the true future in the site frame (from the pose at t).
-    #[serde(skip)]
-    pub paths: [Vec<[f64; 2]>; 2],
 }
 
 impl CaseRecord {
@@ -136,6 +133,22 @@ impl Measure {
             cases: Vec::new(),
             baseline_kind: baseline,
             locations: method.num_locations,
+        }
+    }
+
+    /// Forgets the cases and the per-sample errors kept so far (the figures keep counting
+    /// them), so that a replay's memory stays bounded by its window.
+    pub fn forget_samples(&mut self) {
+        self.cases.clear();
+        for accumulator in [
+            Some(&mut self.main),
+            self.map.as_mut(),
+            Some(&mut self.baseline),
+        ]
+        .into_iter()
+        .flatten()
+        {
+            accumulator.forget_sample_errors();
         }
     }
 
@@ -236,7 +249,6 @@ impl Measure {
             errors,
             nll,
             baseline_errors,
-            paths: [Vec::new(), Vec::new()],
         });
         Measured {
             all_modes,

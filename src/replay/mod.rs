@@ -97,7 +97,8 @@ pub struct ReplayReport {
     pub predictions: usize,
     /// The predictor's figures (3D-A: -P and -W) and the baseline's, last.
     pub figures: Vec<Figures>,
-    /// Every prediction with its errors.
+    /// Every prediction with its errors (from [`measure`]; [`replay`] keeps none, so that
+    /// its memory is bounded by the window).
     pub cases: Vec<CaseRecord>,
 }
 
@@ -420,6 +421,8 @@ fn replay_into(
         None => None,
     };
     let mut measure = Measure::new(predictor, options.baseline);
+    let mut worst = WorstPaths::default();
+    let mut predictions = 0;
     // The egos whose prediction is on screen, and whether the maneuver chart is.
     let mut drawn: Vec<u32> = Vec::new();
     let mut chart = false;
@@ -479,8 +482,8 @@ fn replay_into(
                         &measured,
                         options.modes,
                     );
-                    if let Some(case) = measure.cases.last_mut() {
-                        case.paths = paths;
+                    if let Some(case) = measure.cases.last() {
+                        worst.add(case, paths);
                     }
                 }
                 // An ego predicted before but not now (it has left, or its future is not
@@ -514,6 +517,9 @@ fn replay_into(
                         (&running_baseline, &now_baseline),
                     )?;
                 }
+                // The figures have counted them; what was drawn is kept by `worst`.
+                predictions += measure.cases.len();
+                measure.forget_samples();
             }
             // The rows of the road users that left stay in the batcher until flushed: a
             // flush per window bounds the memory by the window (and is deterministic).
@@ -522,7 +528,7 @@ fn replay_into(
         },
     )?;
     let figures = measure.figures();
-    let report_md = report_markdown(&rec, &meta, &figures, &parameters, &measure.cases)?;
+    let report_md = report_markdown(&rec, &meta, &figures, &parameters, &worst.into_sorted())?;
     viz::log_report(&rec, viz::REPORT, &report_md)?;
     rec.flush_blocking().map_err(viz::rerun_error)?;
     drop(rec);
@@ -532,10 +538,66 @@ fn replay_into(
     Ok(ReplayReport {
         recording_id: meta.recording_id,
         frames,
-        predictions: measure.cases.len(),
+        predictions,
         figures,
-        cases: measure.cases,
+        cases: Vec::new(),
     })
+}
+
+/// Worst cases listed in the replay's report.
+const REPORTED_WORST: usize = 10;
+
+/// One of the worst cases by FDE, with its mixture mean and truth in the site frame.
+struct WorstCase {
+    /// Its place among the replay's predictions (earlier first among equal FDEs).
+    index: usize,
+    case: CaseRecord,
+    paths: [Vec<[f64; 2]>; 2],
+}
+
+/// The worst cases by FDE, at most a few times [`REPORTED_WORST`] kept as the replay goes
+/// (every case would grow with the recording).
+#[derive(Default)]
+struct WorstPaths {
+    kept: Vec<WorstCase>,
+    offered: usize,
+}
+
+impl WorstPaths {
+    /// Offers the next case with its paths.
+    fn add(&mut self, case: &CaseRecord, paths: [Vec<[f64; 2]>; 2]) {
+        let index = self.offered;
+        self.offered += 1;
+        if !case.errors.fde_m.is_finite() {
+            return;
+        }
+        self.kept.push(WorstCase {
+            index,
+            case: case.clone(),
+            paths,
+        });
+        if self.kept.len() >= 4 * REPORTED_WORST {
+            self.trim();
+        }
+    }
+
+    /// Keeps the worst: by FDE, the earlier case first among equal ones.
+    fn trim(&mut self) {
+        self.kept.sort_by(|a, b| {
+            b.case
+                .errors
+                .fde_m
+                .total_cmp(&a.case.errors.fde_m)
+                .then(a.index.cmp(&b.index))
+        });
+        self.kept.truncate(REPORTED_WORST);
+    }
+
+    /// The worst, worst first.
+    fn into_sorted(mut self) -> Vec<WorstCase> {
+        self.trim();
+        self.kept
+    }
 }
 
 /// The replay's report: the figures, the parameters and the ten worst cases, each logged as
@@ -545,25 +607,20 @@ fn report_markdown(
     meta: &crate::round::RecordingMeta,
     figures: &[Figures],
     parameters: &str,
-    cases: &[CaseRecord],
+    worst: &[WorstCase],
 ) -> Result<String, ReplayError> {
     let mut report_md = format!(
         "# Replay of recording {:02}\n\n```\n{}```\n\n## Parameters\n\n```\n{parameters}\n```\n\n## Worst cases (FDE)\n\n| track | frame | time (s) | FDE (m) | baseline FDE (m) |\n|---|---|---|---|---|\n",
         meta.recording_id,
         table(figures)
     );
-    let mut worst: Vec<&CaseRecord> = cases
-        .iter()
-        .filter(|c| c.errors.fde_m.is_finite())
-        .collect();
-    worst.sort_by(|a, b| b.errors.fde_m.total_cmp(&a.errors.fde_m));
-    for (rank, case) in worst.iter().take(10).enumerate() {
+    for (rank, WorstCase { case, paths, .. }) in worst.iter().enumerate() {
         let entity = format!("{}/{}", viz::WORST, rank + 1);
         viz::set_frame(rec, case.frame, meta.frame_rate_hz);
         viz::log_paths(
             rec,
             &entity,
-            &case.paths,
+            paths,
             &[
                 viz::color([255, 64, 64], 255),
                 viz::color([20, 20, 20], 200),

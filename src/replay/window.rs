@@ -82,34 +82,44 @@ impl TrackLabels {
         site: &Site,
     ) -> Result<TrackLabels, BagError> {
         let mut zones: Vec<TrackZones> = vec![TrackZones::default(); tracks_meta.len()];
+        let mut tracks = vec![TrackFacts::default(); tracks_meta.len()];
+        // A track's facts once its rows are all in; its zones are then dropped, so only the
+        // tracks in view hold theirs.
+        let settle = |zones: &mut TrackZones, facts: &mut TrackFacts, meta: &TrackMeta| {
+            let zones = std::mem::take(zones);
+            let (entry, exit) = site.route_of(zones.zones().iter().copied());
+            *facts = TrackFacts {
+                initial_frame: meta.initial_frame,
+                location: zones.location_classes(site),
+                entry_arm: entry.map(str::to_string),
+                exit_arm: exit.map(str::to_string),
+            };
+        };
+        let mut settled = vec![false; tracks_meta.len()];
         for frame in bag.frames(None) {
             let frame = frame?;
             for (i, &track_id) in frame.track_id.iter().enumerate() {
-                let Some(track) = zones.get_mut(track_id as usize) else {
+                let id = track_id as usize;
+                let (Some(track), Some(meta)) = (zones.get_mut(id), tracks_meta.get(id)) else {
                     continue;
                 };
-                let vru = tracks_meta[track_id as usize].class.is_vru();
                 track.push(
                     site,
                     (frame.x_center[i], frame.y_center[i]),
                     frame.length[i],
-                    vru,
+                    meta.class.is_vru(),
                 );
+                if frame.frame >= meta.final_frame && !settled[id] {
+                    settle(track, &mut tracks[id], meta);
+                    settled[id] = true;
+                }
             }
         }
-        let tracks = tracks_meta
-            .iter()
-            .zip(&zones)
-            .map(|(meta, track)| {
-                let (entry, exit) = site.route_of(track.zones().iter().copied());
-                TrackFacts {
-                    initial_frame: meta.initial_frame,
-                    location: track.location_classes(site),
-                    entry_arm: entry.map(str::to_string),
-                    exit_arm: exit.map(str::to_string),
-                }
-            })
-            .collect();
+        for (id, meta) in tracks_meta.iter().enumerate() {
+            if !settled[id] {
+                settle(&mut zones[id], &mut tracks[id], meta);
+            }
+        }
         Ok(TrackLabels { tracks })
     }
 

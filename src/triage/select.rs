@@ -253,7 +253,6 @@ pub(crate) mod tests {
             errors,
             nll: 1.0,
             baseline_errors: errors,
-            paths: [Vec::new(), Vec::new()],
         }
     }
 
