@@ -262,6 +262,45 @@ impl Bag {
         }
     }
 
+    /// The recording's frames `first..=last` as a recording, each track clipped to them (its
+    /// tracksMeta row's frames and count are those of the window; a track without rows there
+    /// keeps its row with no frames). Read frame by frame: the memory is the window's. A row
+    /// of a track that tracksMeta does not list is an error. The background and the
+    /// spelling stay with the whole file ([`Bag::to_recording`]).
+    pub fn recording(&self, (first, last): (u32, u32)) -> Result<Recording, BagError> {
+        let whole = self.tracks_meta()?;
+        let frames: Vec<TrackFrame> = self.frames(Some((first, last))).collect::<Result<_, _>>()?;
+        let mut clipped: Vec<TrackMeta> = whole
+            .iter()
+            .map(|meta| TrackMeta {
+                num_frames: 0,
+                ..meta.clone()
+            })
+            .collect();
+        for frame in &frames {
+            for &id in &frame.track_id {
+                let Some(meta) = clipped.get_mut(id as usize) else {
+                    return Err(BagError::content(
+                        &self.file.path,
+                        format!("frame {}: track {id} is not in tracksMeta", frame.frame),
+                    ));
+                };
+                if meta.num_frames == 0 {
+                    meta.initial_frame = frame.frame;
+                }
+                meta.final_frame = frame.frame;
+                meta.num_frames += 1;
+            }
+        }
+        let tracks = regroup_by_track(&self.file.path, &frames, &clipped)?;
+        Ok(Recording::from_parts(
+            self.meta.clone(),
+            clipped,
+            tracks,
+            Vec::new(),
+        ))
+    }
+
     /// The whole recording, for export; every message is read with CRC checks.
     pub fn to_recording(&self) -> Result<Recording, BagError> {
         use rayon::prelude::*;

@@ -17,7 +17,7 @@ pub use case::CaseRecord;
 pub(crate) use case::{Context, Measure, main_figures_name};
 pub(crate) use draw::{Drawing, log_road_users};
 pub use foxglove::{MODES_TOPIC, REPLAY_RECORD, RMSE_TOPIC};
-pub(crate) use window::{HISTORY_MARGIN_FRAMES, TrackLabels, window_recording};
+pub(crate) use window::{HISTORY_MARGIN_FRAMES, TrackLabels};
 
 use crate::bag::{Bag, BagError};
 use crate::dataset::SampleSet;
@@ -202,12 +202,10 @@ fn for_each_window(
     let mut w0 = first;
     while w0 <= last {
         let w1 = (w0 + window - 1).min(last);
-        let recording = window_recording(
-            bag,
-            &tracks_meta,
+        let recording = bag.recording((
             w0.saturating_sub(HISTORY_MARGIN_FRAMES),
             w1 + method.downsample as u32 * method.future_steps as u32,
-        )?;
+        ))?;
         let predictions = predict_window(predictor, &labels, site, &recording, (w0, w1), &keep)?;
         visit(&recording, &labels, (w0, w1), predictions)?;
         progress(u64::from(w1 - first + 1), total);

@@ -1,59 +1,14 @@
-//! Windows of an MCAP recording as `Recording`s, and the labels that need whole tracks.
+//! The labels of a replay's windows that need whole tracks (the windows themselves are
+//! [`crate::bag::Bag::recording`]).
 
 use crate::bag::{Bag, BagError};
 use crate::config::MethodConfig;
 use crate::dataset::{RowLabels, SampleSet, TrackZones, label_rows, samples_labelled};
-use crate::round::{Recording, TrackMeta, Tracks};
+use crate::round::{Recording, TrackMeta};
 use crate::site::Site;
 
 /// Frames read before a window so that every sample in it has its 2 s of history.
 pub(crate) const HISTORY_MARGIN_FRAMES: u32 = 52;
-
-/// A window of the recording as a `Recording` (tracks clipped to the frames first..=last).
-pub(crate) fn window_recording(
-    bag: &Bag,
-    tracks_meta: &[TrackMeta],
-    first: u32,
-    last: u32,
-) -> Result<Recording, BagError> {
-    let mut per_track: Vec<Vec<(u32, u32, [f64; 13])>> = vec![Vec::new(); tracks_meta.len()];
-    for frame in bag.frames(Some((first, last))) {
-        let frame = frame?;
-        let columns = frame.float_columns();
-        for (i, &track_id) in frame.track_id.iter().enumerate() {
-            let id = track_id as usize;
-            if id < per_track.len() {
-                let values: [f64; 13] = std::array::from_fn(|c| columns[c][i]);
-                per_track[id].push((frame.frame, frame.track_lifetime[i], values));
-            }
-        }
-    }
-    let mut tracks = Tracks::default();
-    let mut metas = Vec::with_capacity(tracks_meta.len());
-    for (meta, rows) in tracks_meta.iter().zip(&per_track) {
-        let mut clipped = meta.clone();
-        clipped.num_frames = rows.len() as u32;
-        if let (Some(a), Some(b)) = (rows.first(), rows.last()) {
-            clipped.initial_frame = a.0;
-            clipped.final_frame = b.0;
-        }
-        for (frame, lifetime, values) in rows {
-            tracks.track_id.push(meta.track_id);
-            tracks.frame.push(*frame);
-            tracks.track_lifetime.push(*lifetime);
-            for (column, value) in tracks.float_columns_mut().into_iter().zip(values) {
-                column.push(*value);
-            }
-        }
-        metas.push(clipped);
-    }
-    Ok(Recording::from_parts(
-        bag.recording_meta().clone(),
-        metas,
-        tracks,
-        Vec::new(),
-    ))
-}
 
 /// What only a whole track tells: the location class of each of its rows (the next zone it
 /// enters may lie beyond a window) and its route.

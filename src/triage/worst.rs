@@ -15,7 +15,7 @@ use super::{Input, TriageError, TriageOptions, io_error};
 use crate::model::Predictor;
 use crate::replay::{
     CaseRecord, Context, Drawing, HISTORY_MARGIN_FRAMES, Measure, TrackLabels, log_road_users,
-    predict_window, window_recording,
+    predict_window,
 };
 use crate::viz::{self, VizError};
 
@@ -167,13 +167,12 @@ pub(crate) fn write(
                     (case.frame + context).min(bag.recording_meta().last_frame()),
                 );
                 let method = &predictor.config.method;
-                let recording = window_recording(
-                    bag,
-                    &tracks_meta,
-                    a.saturating_sub(HISTORY_MARGIN_FRAMES),
-                    b + method.downsample as u32 * method.future_steps as u32,
-                )
-                .map_err(crate::replay::ReplayError::from)?;
+                let recording = bag
+                    .recording((
+                        a.saturating_sub(HISTORY_MARGIN_FRAMES),
+                        b + method.downsample as u32 * method.future_steps as u32,
+                    ))
+                    .map_err(crate::replay::ReplayError::from)?;
                 let p = predict_window(
                     predictor,
                     track_labels,
