@@ -212,7 +212,13 @@ impl McapFile {
         to_ns: u64,
     ) -> Result<Vec<(u64, Vec<u8>)>, BagError> {
         let mut out = Vec::new();
-        for index in self.chunks_in(from_ns, to_ns) {
+        // Only the chunks whose message index lists the channel hold its messages: the
+        // tracksMeta message at time 0 is in the first, not in every chunk of the file.
+        let holds = |index: &&mcap::records::ChunkIndex| {
+            index.message_index_offsets.is_empty()
+                || index.message_index_offsets.contains_key(&channel)
+        };
+        for index in self.chunks_in(from_ns, to_ns).into_iter().filter(holds) {
             for (log_time, data) in self.chunk_messages(index, channel)? {
                 if (from_ns..=to_ns).contains(&log_time) {
                     out.push((log_time, data));

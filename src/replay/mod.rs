@@ -189,7 +189,7 @@ fn for_each_window(
     let (first, last) = frame_range(bag, predictor, options)?;
     let method = &predictor.config.method;
     let tracks_meta = bag.tracks_meta()?;
-    let labels = TrackLabels::of(bag, &tracks_meta, site)?;
+    let (mut reader, mut labels) = window::LabelReader::new(bag, &tracks_meta, site);
     let window = options.window_frames.max(options.rate_frames);
     let total = u64::from(last - first + 1);
     let keep = |m: &crate::dataset::SampleMeta| {
@@ -202,10 +202,9 @@ fn for_each_window(
     let mut w0 = first;
     while w0 <= last {
         let w1 = (w0 + window - 1).min(last);
-        let recording = bag.recording((
-            w0.saturating_sub(HISTORY_MARGIN_FRAMES),
-            w1 + method.downsample as u32 * method.future_steps as u32,
-        ))?;
+        let end = w1 + method.downsample as u32 * method.future_steps as u32;
+        let recording = bag.recording((w0.saturating_sub(HISTORY_MARGIN_FRAMES), end))?;
+        reader.cover(end, &mut labels)?;
         let predictions = predict_window(predictor, &labels, site, &recording, (w0, w1), &keep)?;
         visit(&recording, &labels, (w0, w1), predictions)?;
         progress(u64::from(w1 - first + 1), total);
