@@ -102,7 +102,7 @@ pub struct TrackFrame {
 
 impl TrackFrame {
     /// The 13 float columns in file order (xCenter .. latAcceleration).
-    pub fn float_columns(&self) -> [&Vec<f64>; 13] {
+    pub fn float_columns(&self) -> [&Vec<f64>; crate::round::TRACKS_FLOAT_COLUMNS] {
         [
             &self.x_center,
             &self.y_center,
@@ -121,7 +121,7 @@ impl TrackFrame {
     }
 
     /// Mutable float columns in file order.
-    pub fn float_columns_mut(&mut self) -> [&mut Vec<f64>; 13] {
+    pub fn float_columns_mut(&mut self) -> [&mut Vec<f64>; crate::round::TRACKS_FLOAT_COLUMNS] {
         [
             &mut self.x_center,
             &mut self.y_center,
@@ -242,21 +242,8 @@ fn descriptor_set_of(messages: Vec<DescriptorProto>) -> Vec<u8> {
 
 /// The `FileDescriptorSet` of [`TrackFrame`].
 pub fn track_frame_descriptor() -> Vec<u8> {
-    let floats = [
-        "x_center",
-        "y_center",
-        "heading",
-        "width",
-        "length",
-        "x_velocity",
-        "y_velocity",
-        "x_acceleration",
-        "y_acceleration",
-        "lon_velocity",
-        "lat_velocity",
-        "lon_acceleration",
-        "lat_acceleration",
-    ];
+    // The field names are the tracks file's float columns in snake case.
+    let floats = crate::round::float_column_names().map(crate::round::snake_case);
     let mut fields = vec![
         field("recording_id", 1, Type::Uint32, false),
         field("frame", 2, Type::Uint32, false),

@@ -28,7 +28,8 @@ pub use read::{
 };
 pub use schema::{
     AgentClass, Column, ColumnKind, RECORDING_META_COLUMNS, ROUND_BACKGROUND_DOWNSCALE,
-    TRACKS_COLUMNS, TRACKS_FLOAT_COLUMNS, TRACKS_INT_COLUMNS, TRACKS_META_COLUMNS, header_line,
+    TRACKS_COLUMNS, TRACKS_FLOAT_COLUMNS, TRACKS_INT_COLUMNS, TRACKS_META_COLUMNS,
+    float_column_names, header_line, snake_case,
 };
 pub use spelling::{Cell, NumberStyle, Spelling, TracksSpelling};
 pub use write::{
@@ -167,7 +168,7 @@ impl Tracks {
     }
 
     /// The float columns in file order (xCenter .. latAcceleration).
-    pub fn float_columns(&self) -> [&[f64]; 13] {
+    pub fn float_columns(&self) -> [&[f64]; TRACKS_FLOAT_COLUMNS] {
         [
             &self.x_m,
             &self.y_m,
@@ -186,7 +187,7 @@ impl Tracks {
     }
 
     /// Mutable float columns in file order (xCenter .. latAcceleration).
-    pub fn float_columns_mut(&mut self) -> [&mut Vec<f64>; 13] {
+    pub fn float_columns_mut(&mut self) -> [&mut Vec<f64>; TRACKS_FLOAT_COLUMNS] {
         [
             &mut self.x_m,
             &mut self.y_m,

@@ -96,6 +96,26 @@ pub const TRACKS_COLUMNS: [Column; 17] = [
     col("latAcceleration", Float),
 ];
 
+/// The names of the float columns, in file order.
+pub fn float_column_names() -> [&'static str; TRACKS_FLOAT_COLUMNS] {
+    std::array::from_fn(|k| TRACKS_COLUMNS[TRACKS_INT_COLUMNS + k].name)
+}
+
+/// A column's name in snake case (`xCenter` -> `x_center`), as roundview's protobuf messages
+/// name their fields.
+pub fn snake_case(name: &str) -> String {
+    let mut out = String::with_capacity(name.len() + 4);
+    for c in name.chars() {
+        if c.is_ascii_uppercase() {
+            out.push('_');
+            out.push(c.to_ascii_lowercase());
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}
+
 /// The class of a road user, as RounD's `class` column names it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]

@@ -50,7 +50,7 @@ const YIELD_SETBACK_STEP_M: f64 = 0.25;
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Row {
     pub frame: u32,
-    pub values: [f64; 13],
+    pub values: [f64; crate::round::TRACKS_FLOAT_COLUMNS],
 }
 
 /// A finished or running track.
