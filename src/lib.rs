@@ -10,6 +10,7 @@ pub mod bag;
 pub mod cli;
 pub mod config;
 pub mod dataset;
+pub mod fsio;
 pub mod levelx;
 pub mod metrics;
 pub mod model;

@@ -22,8 +22,9 @@ use super::file::McapFile;
 use super::proto::{self, LevelxFiles, LevelxRows};
 use super::scene::{self, ROAD_USER_ALPHA, SITE_FRAME, color, yaw};
 use super::{BagError, ConvertStats, Sequencer, frame_nanos};
+use crate::fsio::{write_atomically, write_via_temporary};
 use crate::levelx::FamilyRecording;
-use crate::round::{AgentClass, write_atomically, write_via_temporary};
+use crate::round::AgentClass;
 use crate::style::{class_color, class_height_m};
 
 /// The smallest box drawn: inD's and uniD's VRUs may be 0 m by 0 m.
@@ -337,7 +338,6 @@ pub fn export_family(
     for (_, line) in &lines {
         tracks.extend_from_slice(line);
     }
-    let io = |path: &Path, e: crate::round::RoundError| BagError::content(path, e.to_string());
     std::fs::create_dir_all(data_dir).map_err(|source| BagError::Io {
         path: data_dir.to_path_buf(),
         source,
@@ -345,9 +345,9 @@ pub fn export_family(
     let id = files.recording_id;
     let file_of = |suffix: &str| data_dir.join(format!("{id:02}_{suffix}"));
     let tracks_path = file_of("tracks.csv");
-    write_atomically(&tracks_path, &tracks).map_err(|e| io(&tracks_path, e))?;
+    write_atomically(&tracks_path, &tracks)?;
     let meta = file_of("tracksMeta.csv");
-    write_atomically(&meta, &files.tracks_meta).map_err(|e| io(&meta, e))?;
+    write_atomically(&meta, &files.tracks_meta)?;
     if !files.background_name.is_empty() {
         let index = file
             .summary
@@ -364,10 +364,10 @@ pub fn export_family(
             .split_once('_')
             .map_or("background.png", |(_, rest)| rest);
         let image = file_of(ending);
-        write_atomically(&image, &attachment.data).map_err(|e| io(&image, e))?;
+        write_atomically(&image, &attachment.data)?;
     }
     let recording_meta = file_of("recordingMeta.csv");
-    write_atomically(&recording_meta, &files.recording_meta).map_err(|e| io(&recording_meta, e))?;
+    write_atomically(&recording_meta, &files.recording_meta)?;
     Ok((files.dataset, id, files.rows, tracks_path))
 }
 

@@ -107,6 +107,15 @@ pub enum BagError {
     },
 }
 
+impl From<crate::fsio::FsError> for BagError {
+    fn from(e: crate::fsio::FsError) -> Self {
+        BagError::Io {
+            path: e.path,
+            source: e.source,
+        }
+    }
+}
+
 impl BagError {
     pub(crate) fn content(path: &std::path::Path, message: impl Into<String>) -> BagError {
         BagError::Content {

@@ -13,7 +13,8 @@ use prost::Message;
 
 use super::proto::{self, TrackFrame, TracksMeta};
 use super::{BagError, Sequencer, scene};
-use crate::round::{Recording, recording_meta_fields, write_via_temporary};
+use crate::fsio::write_via_temporary;
+use crate::round::{Recording, recording_meta_fields};
 use crate::site::{Site, render_background_png};
 
 /// What a conversion wrote.

@@ -61,14 +61,13 @@ pub fn run(args: AnchorsArgs) -> anyhow::Result<()> {
     )
     .with_context(|| format!("{}: no anchors", args.data.path().display()))?;
     let json = serde_json::to_string_pretty(&anchors)? + "\n";
-    crate::round::write_atomically(&args.out, json.as_bytes())
+    crate::fsio::write_atomically(&args.out, json.as_bytes())
         .context("failed to write the anchors")?;
     if let Some(png) = &args.png {
         let bytes = render_anchors_png(&anchors)
             .map_err(anyhow::Error::msg)
             .context("failed to draw the anchors")?;
-        crate::round::write_atomically(png, &bytes)
-            .context("failed to write the anchors' image")?;
+        crate::fsio::write_atomically(png, &bytes).context("failed to write the anchors' image")?;
     }
     let fallbacks = anchors.source.iter().filter(|s| *s != "pair").count();
     super::print(&format!(

@@ -203,7 +203,7 @@ impl JsonArg {
         let text = serde_json::to_string_pretty(value)? + "\n";
         match target {
             None => print(&text),
-            Some(path) => crate::round::write_atomically(path, text.as_bytes())
+            Some(path) => crate::fsio::write_atomically(path, text.as_bytes())
                 .context("failed to write the JSON"),
         }
     }

@@ -246,7 +246,7 @@ pub fn run_replay(
         "model": predictor.config.variant.name(),
         "figures": report.figures,
     });
-    crate::round::write_atomically(
+    crate::fsio::write_atomically(
         &json_path,
         (serde_json::to_string_pretty(&json)? + "\n").as_bytes(),
     )

@@ -220,7 +220,7 @@ pub fn run(args: TrainArgs, progress: bool) -> anyhow::Result<()> {
         "epochs": state.epochs,
         "figures": figures,
     });
-    crate::round::write_atomically(
+    crate::fsio::write_atomically(
         &args.out.join(METRICS_FILE),
         (serde_json::to_string_pretty(&metrics)? + "\n").as_bytes(),
     )?;
@@ -235,7 +235,7 @@ pub fn run(args: TrainArgs, progress: bool) -> anyhow::Result<()> {
         .and_then(|dir| std::fs::read_to_string(dir.join(COMMAND_FILE)).ok())
         .unwrap_or_default();
     commands.push_str(&(command.join(" ") + "\n"));
-    crate::round::write_atomically(&args.out.join(COMMAND_FILE), commands.as_bytes())?;
+    crate::fsio::write_atomically(&args.out.join(COMMAND_FILE), commands.as_bytes())?;
     super::print(&format!(
         "trained {} ({} parameters), kept epoch {:?}\n{}",
         predictor.config.variant.name(),

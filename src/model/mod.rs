@@ -81,7 +81,7 @@ pub enum ModelError {
         path: PathBuf,
         /// Why.
         #[source]
-        source: crate::round::RoundError,
+        source: crate::fsio::FsError,
     },
     /// A value could not be serialised to JSON.
     #[error("cannot serialise {what} to JSON")]
@@ -141,7 +141,7 @@ fn serialize_error(what: &str, source: serde_json::Error) -> ModelError {
 
 /// Writes `text` to `path` through a temporary file.
 pub(crate) fn write_model_file(path: &std::path::Path, text: &str) -> Result<(), ModelError> {
-    crate::round::write_atomically(path, text.as_bytes()).map_err(|source| ModelError::Write {
+    crate::fsio::write_atomically(path, text.as_bytes()).map_err(|source| ModelError::Write {
         path: path.to_path_buf(),
         source,
     })

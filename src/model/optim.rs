@@ -106,7 +106,7 @@ impl Adam {
             tensors.insert(first, m.first.as_tensor().clone());
             tensors.insert(second, m.second.as_tensor().clone());
         }
-        let tmp: PathBuf = crate::round::temporary_path(path);
+        let tmp: PathBuf = crate::fsio::temporary_path(path);
         candle_core::safetensors::save(&tensors, &tmp)?;
         std::fs::rename(&tmp, path).map_err(|source| ModelError::Io {
             path: path.to_path_buf(),

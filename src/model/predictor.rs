@@ -362,7 +362,7 @@ impl Predictor {
 
     /// Saves only the weights (through a temporary file).
     pub fn save_weights(&self, path: &Path) -> Result<(), ModelError> {
-        let tmp: PathBuf = crate::round::temporary_path(path);
+        let tmp: PathBuf = crate::fsio::temporary_path(path);
         self.varmap.save(&tmp)?;
         std::fs::rename(&tmp, path).map_err(|source| ModelError::Io {
             path: path.to_path_buf(),

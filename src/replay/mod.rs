@@ -323,7 +323,7 @@ pub fn replay(
             "a replay needs an output: a .rrd, a .mcap or both".to_string(),
         ));
     }
-    crate::round::write_all_via_temporary(
+    crate::fsio::write_all_via_temporary(
         &paths,
         |tmps| {
             let mut tmps = tmps.iter();

@@ -151,3 +151,9 @@ pub(crate) fn format_error(
         found: found.into(),
     }))
 }
+
+impl From<crate::fsio::FsError> for RoundError {
+    fn from(e: crate::fsio::FsError) -> Self {
+        RoundError::io(e.path, e.source)
+    }
+}

@@ -32,10 +32,7 @@ pub use schema::{
     float_column_names, header_line, snake_case,
 };
 pub use spelling::{Cell, NumberStyle, Spelling, TracksSpelling};
-pub use write::{
-    recording_meta_fields, recording_to_csv, temporary_path, write_all_via_temporary,
-    write_atomically, write_recording, write_via_temporary,
-};
+pub use write::{recording_meta_fields, recording_to_csv, write_recording};
 
 /// The name of a RounD location (ROUND_FORMAT.md), for messages.
 pub fn location_name(location_id: u32) -> Option<&'static str> {

@@ -110,7 +110,7 @@ pub fn compare(
     super::table::write(&mut df, &table_path, options.csv)?;
     let md_path = out_dir.join("compare.md");
     let md = markdown(&report, options, &diffs);
-    crate::round::write_atomically(&md_path, md.as_bytes())?;
+    crate::fsio::write_atomically(&md_path, md.as_bytes())?;
     // The cases where A loses most, in a worst-case recording drawn with A's prediction.
     let rrd = out_dir.join("a_worse.rrd");
     let mut seen = std::collections::HashSet::new();

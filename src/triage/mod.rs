@@ -102,7 +102,7 @@ pub enum TriageError {
     Viz(#[from] VizError),
     /// Writing a text file failed.
     #[error(transparent)]
-    Round(#[from] crate::round::RoundError),
+    Write(#[from] crate::fsio::FsError),
     /// The inputs or options do not fit together.
     #[error("{0}")]
     Invalid(String),

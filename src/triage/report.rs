@@ -84,7 +84,7 @@ fn write_plots(
     let mut plots = Vec::new();
     let mut save = |name: &str, title: &str, svg: String| -> Result<(), TriageError> {
         let path = dir.join("plots").join(format!("{name}.svg"));
-        crate::round::write_atomically(&path, svg.as_bytes())?;
+        crate::fsio::write_atomically(&path, svg.as_bytes())?;
         plots.push((title.to_string(), path));
         Ok(())
     };
@@ -356,7 +356,7 @@ pub(crate) fn write(
         let _ = writeln!(md, "- `{name}`: {what}");
     }
     let path = dir.join("report.md");
-    crate::round::write_atomically(&path, md.as_bytes())?;
+    crate::fsio::write_atomically(&path, md.as_bytes())?;
     let mut files: Vec<PathBuf> = plots.into_iter().map(|(_, p)| p).collect();
     files.insert(0, path);
     Ok(files)

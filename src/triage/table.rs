@@ -252,7 +252,7 @@ pub fn write(frame: &mut DataFrame, path: &Path, csv: bool) -> Result<(), TableE
         path: path.to_path_buf(),
         message,
     };
-    crate::round::write_via_temporary(
+    crate::fsio::write_via_temporary(
         path,
         |tmp| {
             let file = std::fs::File::create(tmp).map_err(|e| error(e.to_string()))?;

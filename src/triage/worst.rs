@@ -118,7 +118,7 @@ pub(crate) fn write(
         .display_background_png()
         .map_err(crate::replay::ReplayError::from)?
         .unwrap_or_default();
-    crate::round::write_via_temporary(
+    crate::fsio::write_via_temporary(
         path,
         |tmp| {
             let rec = viz::create(
