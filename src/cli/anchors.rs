@@ -7,7 +7,7 @@ use clap::Args;
 
 use super::inputs;
 use crate::config::MethodConfig;
-use crate::dataset::{Split, compute_anchors, render_anchors_png, samples_of};
+use crate::dataset::{Split, compute_anchors, render_anchors_png};
 use crate::model::TrainingConfig;
 use crate::round::RecordingIds;
 
@@ -39,17 +39,13 @@ pub fn run(args: AnchorsArgs) -> anyhow::Result<()> {
     let (location, site) = inputs::location_and_site(args.location, args.site.as_deref())?;
     let method = MethodConfig::default();
     let training = TrainingConfig::default();
-    let recordings = inputs::at_location(
-        inputs::find(
-            std::slice::from_ref(args.data.path()),
-            args.recordings.as_ref(),
-        )?,
+    let set = args.data.samples_at(
+        args.recordings.as_ref(),
         location,
         "anchors are the maneuvers of one site (--location chooses it)",
-        false,
+        &site,
+        &method,
     )?;
-    let set = samples_of(&recordings, &site, &method)
-        .with_context(|| format!("failed to read samples from {}", args.data.path().display()))?;
     let train = set.indices(Split::Train);
     let anchors = compute_anchors(
         &set,

@@ -6,7 +6,7 @@ use anyhow::Context;
 use clap::Args;
 
 use super::inputs;
-use crate::dataset::{Split, samples_of};
+use crate::dataset::Split;
 use crate::metrics::{
     Figures, comparison_table, evaluate_baseline_per_sample, evaluate_model_per_sample,
     paired_bootstrap, table,
@@ -94,17 +94,13 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         );
     }
     let site = inputs::site_of_location(location, chosen.as_ref())?;
-    let recordings = inputs::at_location(
-        inputs::find(
-            std::slice::from_ref(args.data.path()),
-            args.recordings.as_ref(),
-        )?,
+    let set = args.data.samples_at(
+        args.recordings.as_ref(),
         location,
         "the models are for another location",
-        false,
+        &site,
+        method,
     )?;
-    let set = samples_of(&recordings, &site, method)
-        .with_context(|| format!("failed to read samples from {}", args.data.path().display()))?;
     let split = match args.split {
         SplitArg::Train => Some(Split::Train),
         SplitArg::Validation => Some(Split::Validation),

@@ -177,6 +177,22 @@ impl DataArg {
             .or(self.flag.as_ref())
             .expect("a dataset path")
     }
+
+    /// The samples of the dataset's recordings (`recordings`, or all) at `location`, saying
+    /// which were skipped and `why` (the line `inputs::at_location` prints).
+    pub(crate) fn samples_at(
+        &self,
+        recordings: Option<&crate::round::RecordingIds>,
+        location: u32,
+        why: &str,
+        site: &Site,
+        method: &crate::config::MethodConfig,
+    ) -> anyhow::Result<crate::dataset::SampleSet> {
+        let found = inputs::find(std::slice::from_ref(self.path()), recordings)?;
+        let recordings = inputs::at_location(found, location, why, false)?;
+        crate::dataset::samples_of(&recordings, site, method)
+            .with_context(|| format!("failed to read samples from {}", self.path().display()))
+    }
 }
 
 /// `--json[=FILE]`, as every command that prints figures takes it: JSON on stdout instead

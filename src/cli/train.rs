@@ -6,7 +6,7 @@ use anyhow::Context;
 use clap::Args;
 
 use super::inputs;
-use crate::dataset::{Split, compute_anchors, evenly, samples_of};
+use crate::dataset::{Split, compute_anchors, evenly};
 use crate::metrics::{evaluate_model, table};
 use crate::model::{
     CHECKPOINT_STATE, COMMAND_FILE, EpochReport, KeepBy, METRICS_FILE, Phase, Predictor,
@@ -152,17 +152,13 @@ pub fn run(args: TrainArgs, progress: bool) -> anyhow::Result<()> {
         config.training.seed = seed;
     }
     config.location_id = location;
-    let recordings = inputs::at_location(
-        inputs::find(
-            std::slice::from_ref(args.data.path()),
-            args.recordings.as_ref(),
-        )?,
+    let set = args.data.samples_at(
+        args.recordings.as_ref(),
         location,
         "a model learns the maneuvers of one site (--location chooses it)",
-        false,
+        &site,
+        &config.method,
     )?;
-    let set = samples_of(&recordings, &site, &config.method)
-        .with_context(|| format!("failed to read samples from {}", args.data.path().display()))?;
     let (train_n, validation_n, test_n) = (
         set.indices(Split::Train).len(),
         set.indices(Split::Validation).len(),

@@ -4,9 +4,8 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use roundview::round::{AgentClass, DatasetFolder, read_recording};
-use serde_json::Value;
 
-use crate::clients::{python, script};
+use crate::clients::{client_json, python};
 use crate::util::{run, run_err, run_ok};
 
 /// The embedded default recording (it holds every class of road user).
@@ -113,17 +112,7 @@ fn python_mcap_reads_and_decodes_every_message() {
     let Some(python) = python() else { return };
     let dir = tempfile::tempdir().unwrap();
     let mcap = convert(dir.path(), "02.mcap");
-    let output = Command::new(&python)
-        .arg(script("mcap_read.py"))
-        .arg(&mcap)
-        .output()
-        .unwrap();
-    assert!(
-        output.status.success(),
-        "mcap client failed:\n{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    let seen: Value = serde_json::from_slice(&output.stdout).unwrap();
+    let seen = client_json(&python, "mcap_read.py", &[mcap.as_os_str()]);
     assert_eq!(seen["profile"], "");
     assert!(seen["library"].as_str().unwrap().starts_with("roundview "));
     assert_eq!(seen["counts"]["/round/tracks"], 4501);

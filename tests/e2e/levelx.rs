@@ -7,7 +7,7 @@ use std::process::Command;
 
 use serde_json::Value;
 
-use crate::clients::{python, script};
+use crate::clients::{client_json, python, script};
 use crate::util::{run, run_err, run_ok};
 
 /// highD's columns (RobertKrajewski/highD-dataset, `read_csv.py`, in the order of its
@@ -241,17 +241,7 @@ fn python_mcap_decodes_every_levelx_message_with_every_column() {
             "-o",
             mcap.to_str().unwrap(),
         ]);
-        let output = Command::new(&python)
-            .arg(script("mcap_read.py"))
-            .arg(&mcap)
-            .output()
-            .unwrap();
-        assert!(
-            output.status.success(),
-            "mcap client failed on {name}:\n{}",
-            String::from_utf8_lossy(&output.stderr)
-        );
-        let seen: Value = serde_json::from_slice(&output.stdout).unwrap();
+        let seen = client_json(&python, "mcap_read.py", &[mcap.as_os_str()]);
         assert_eq!(seen["levelx_rows"], 120, "{name}: {seen}");
         assert_eq!(seen["levelx_bad_lines"], 0, "{name}");
         assert_eq!(seen["scene_entities"], 120, "{name}");
