@@ -13,6 +13,7 @@ pub(super) enum Read {
 /// `c (m x n) (+)= op(a) (m x k) * op(b) (k x n)` for dense row-major slices, where `op`
 /// transposes an operand stored the other way round (a as k x m, b as n x k).
 #[allow(clippy::too_many_arguments)]
+#[inline]
 pub(super) fn gemm(
     (m, n, k): (usize, usize, usize),
     a: &[f32],

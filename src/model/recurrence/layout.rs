@@ -18,16 +18,19 @@ pub(super) struct Dims {
 }
 
 impl Dims {
+    #[inline]
     pub(super) fn input_at(&self, step: usize) -> usize {
         if self.constant { 0 } else { step }
     }
 
+    #[inline]
     pub(super) fn input_steps(&self) -> usize {
         if self.constant { 1 } else { self.steps }
     }
 
     /// Values of one row of the input: projected (input steps, 4 hidden) or, with an input
     /// weight, raw (steps, input width).
+    #[inline]
     pub(super) fn input_row(&self, plan: Plan) -> usize {
         match (plan.embed, plan.input_weight) {
             (Some(e), Some(_)) => self.steps * e.raw_width(),
@@ -38,6 +41,7 @@ impl Dims {
 
     /// Values of one row of the result: every hidden state, the last one only, or the output
     /// layer at every step.
+    #[inline]
     pub(super) fn out_row(&self, plan: Plan) -> usize {
         match (plan.output, plan.last_only) {
             (Some(w), _) => self.steps * (w.len() / (self.hidden + 1)),
@@ -60,6 +64,7 @@ pub(super) struct Embed<'a> {
 }
 
 impl Embed<'_> {
+    #[inline]
     pub(super) fn raw_width(&self) -> usize {
         self.weight.len() / self.width - 1
     }
@@ -130,6 +135,7 @@ pub(super) struct Trace<'a> {
 impl Trace<'_> {
     /// The part of a block's trace that belongs to its rows `rows` (chunks and blocks are
     /// laid out one after another).
+    #[inline]
     pub(super) fn rows(&mut self, rows: std::ops::Range<usize>, d: Dims) -> Trace<'_> {
         let (g4, h, t) = (4 * d.hidden, d.hidden, d.steps);
         Trace {
@@ -150,6 +156,7 @@ pub(super) struct Saved<'a> {
 
 impl<'a> Saved<'a> {
     /// The part for rows `rows`.
+    #[inline]
     pub(super) fn rows(self, rows: std::ops::Range<usize>, d: Dims) -> Saved<'a> {
         let (g4, h, t) = (4 * d.hidden, d.hidden, d.steps);
         Saved {
@@ -189,6 +196,7 @@ pub(super) fn take_kept(kept: &Option<Mutex<KeptTrace>>) -> Result<KeptTrace> {
 }
 
 /// The chunks of a block of `rows` rows.
+#[inline]
 pub(super) fn chunks(rows: usize) -> impl Iterator<Item = std::ops::Range<usize>> {
     (0..rows)
         .step_by(CHUNK_ROWS)
