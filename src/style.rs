@@ -48,3 +48,12 @@ pub fn location_color(class: Option<u8>) -> Rgb {
         _ => [150, 150, 150],
     }
 }
+
+/// The colours of the series of a plot (horizons, models), in order.
+pub const SERIES_COLORS: [Rgb; 5] = [
+    [230, 80, 60],
+    [60, 130, 230],
+    [60, 180, 90],
+    [200, 120, 220],
+    [90, 90, 90],
+];

@@ -6,6 +6,10 @@ This starts the headless viewer on the file, waits until the toasts have timed o
 it for the screenshot through rerun-sdk's ViewerClient.
 
     python tools/screenshot.py FILE.rrd OUT.png [--size 1280x800] [--wait 12] [--port 9899]
+        [--blueprint LAYOUT.rbl]
+
+`--blueprint` opens a saved blueprint with the file (one view of it, for a picture of that
+view alone).
 
 Needs rerun-sdk==0.36.3 (tests/clients/requirements.txt) and a Vulkan driver
 (`apt-get install mesa-vulkan-drivers`).
@@ -28,6 +32,7 @@ def main() -> int:
     parser.add_argument("--size", default="1280x800")
     parser.add_argument("--wait", type=float, default=12.0, help="seconds before the shot")
     parser.add_argument("--port", type=int, default=0, help="default: a free port")
+    parser.add_argument("--blueprint", help="a .rbl blueprint to open with the file")
     args = parser.parse_args()
     if args.port == 0:
         with socket.socket() as probe:
@@ -38,7 +43,8 @@ def main() -> int:
 
     rerun = shutil.which("rerun") or os.path.join(os.path.dirname(sys.executable), "rerun")
     viewer = subprocess.Popen(
-        [rerun, "--headless", "--window-size", args.size, "--port", str(args.port), args.rrd],
+        [rerun, "--headless", "--window-size", args.size, "--port", str(args.port), args.rrd]
+        + ([args.blueprint] if args.blueprint else []),
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
         start_new_session=True,

@@ -46,9 +46,13 @@ pub fn run(args: DemoArgs, progress: bool) -> anyhow::Result<()> {
     )
     .context("failed to convert it to MCAP")?;
     let bag = Bag::open(&mcap).context("failed to open the converted MCAP")?;
+    let name = super::replay::model_names(std::slice::from_ref(&model)).remove(0);
     super::replay::run_replay(
         &bag,
-        &predictor,
+        &[crate::replay::ReplayModel {
+            name: &name,
+            predictor: &predictor,
+        }],
         &ReplayOptions {
             live: args.live.live(),
             ..ReplayOptions::default()

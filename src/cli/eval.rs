@@ -132,7 +132,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     let mut evaluated = Vec::new();
     for predictor in &predictors {
         evaluated.extend(evaluate_model_per_sample(
-            predictor, &set, &indices, step_s, args.heads,
+            predictor, &set, &indices, args.heads,
         )?);
     }
     for baseline in [Baseline::Cv, Baseline::Ctrv] {

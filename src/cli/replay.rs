@@ -9,7 +9,7 @@ use clap::Args;
 use crate::bag::Bag;
 use crate::metrics::table;
 use crate::model::{Baseline, Predictor};
-use crate::replay::{ReplayOptions, ReplayOutputs, ReplayReport, replay};
+use crate::replay::{MAX_MODELS, ReplayModel, ReplayOptions, ReplayOutputs, ReplayReport, replay};
 
 /// Arguments of `roundview replay`.
 #[derive(Debug, Args)]
@@ -17,9 +17,11 @@ pub struct ReplayArgs {
     /// MCAP files written by `roundview convert`, or folders of them (a shell glob works).
     #[arg(required = true)]
     pub inputs: Vec<PathBuf>,
-    /// A model directory (default: the shipped 3D-A model).
-    #[arg(long)]
-    pub model: Option<PathBuf>,
+    /// A model directory (default: the shipped 3D-A model); repeat it (up to 4) to draw
+    /// several models side by side in one .rrd, each in its own view and entity tree
+    /// (`world/predictions/<directory name>`), on one time cursor.
+    #[arg(long, value_name = "DIR")]
+    pub model: Vec<PathBuf>,
     /// What to write: a Rerun recording (`x.rrd`), a review MCAP for Foxglove (`x.mcap`),
     /// or, for several recordings, a folder (written as XX.rrd). The figures go beside it
     /// as .json.
@@ -71,11 +73,96 @@ pub fn model_or_default(model: &Option<PathBuf>) -> anyhow::Result<PathBuf> {
     }
 }
 
+/// The name of each model directory among `dirs`: its last component, or as many of its
+/// last components as tell it from the others (`runs/a/3d-a`, `runs/b/3d-a`: `a/3d-a`,
+/// `b/3d-a`), `/` written `_` for an entity path.
+pub fn model_names(dirs: &[PathBuf]) -> Vec<String> {
+    let parts: Vec<Vec<String>> = dirs
+        .iter()
+        .map(|d| {
+            d.components()
+                .rev()
+                .map(|c| c.as_os_str().to_string_lossy().into_owned())
+                .filter(|c| c != "." && c != "/")
+                .collect()
+        })
+        .collect();
+    let name = |p: &Vec<String>, depth: usize| {
+        let mut taken: Vec<&str> = p.iter().take(depth).map(String::as_str).collect();
+        taken.reverse();
+        taken.join("_")
+    };
+    let deepest = parts.iter().map(Vec::len).max().unwrap_or(1).max(1);
+    for depth in 1..=deepest {
+        let names: Vec<String> = parts.iter().map(|p| name(p, depth)).collect();
+        let distinct: std::collections::HashSet<&String> = names.iter().collect();
+        if distinct.len() == names.len() {
+            return names;
+        }
+    }
+    // The same directory twice: numbered.
+    parts
+        .iter()
+        .enumerate()
+        .map(|(k, p)| format!("{}-{}", name(p, 1), k + 1))
+        .collect()
+}
+
+/// Loads the models `dirs` (the shipped default when none is given) and checks that they
+/// can be replayed together: one location and one sample convention, naming the directory
+/// that differs.
+pub fn load_models(dirs: &[PathBuf]) -> anyhow::Result<(Vec<PathBuf>, Vec<Predictor>)> {
+    let dirs = match dirs {
+        [] => vec![default_model()?],
+        _ => dirs.to_vec(),
+    };
+    if dirs.len() > MAX_MODELS {
+        anyhow::bail!(
+            "{} models given: a replay draws at most {MAX_MODELS} side by side",
+            dirs.len()
+        );
+    }
+    let predictors = dirs
+        .iter()
+        .map(|dir| {
+            Predictor::load(dir)
+                .with_context(|| format!("failed to load the model {}", dir.display()))
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let first = &predictors[0].config;
+    for (dir, predictor) in dirs.iter().zip(&predictors).skip(1) {
+        let config = &predictor.config;
+        if config.location_id != first.location_id {
+            anyhow::bail!(
+                "the model {} is for {}, but {} is for {}: replay models of one location together",
+                dir.display(),
+                crate::round::location_label(config.location_id),
+                dirs[0].display(),
+                crate::round::location_label(first.location_id)
+            );
+        }
+        if config.method != first.method {
+            anyhow::bail!(
+                "the model {} makes its samples with other conventions than {} ({}): replay models of one method together",
+                dir.display(),
+                dirs[0].display(),
+                crate::config::differences(&first.method, &config.method).join(", ")
+            );
+        }
+    }
+    Ok((dirs, predictors))
+}
+
 /// Runs `roundview replay`.
 pub fn run(args: ReplayArgs, progress: bool) -> anyhow::Result<()> {
-    let model = model_or_default(&args.model)?;
-    let predictor = Predictor::load(&model)
-        .with_context(|| format!("failed to load the model {}", model.display()))?;
+    let (dirs, predictors) = load_models(&args.model)?;
+    let names = model_names(&dirs);
+    let models: Vec<ReplayModel> = names
+        .iter()
+        .zip(&predictors)
+        .map(|(name, predictor)| ReplayModel { name, predictor })
+        .collect();
+    let predictor = &predictors[0];
     let paths = super::triage::mcap_files(&args.inputs)?;
     let target = output_target(&args.output)?;
     let several = paths.len() > 1 || target == Target::Folder;
@@ -139,7 +226,7 @@ pub fn run(args: ReplayArgs, progress: bool) -> anyhow::Result<()> {
                 mcap: Some(args.output.clone()),
             },
         };
-        replay_one(&args, bag, &predictor, &outputs, progress)?;
+        replay_one(&args, bag, &models, &outputs, progress)?;
     }
     Ok(())
 }
@@ -175,7 +262,7 @@ fn output_target(path: &Path) -> anyhow::Result<Target> {
 fn replay_one(
     args: &ReplayArgs,
     bag: &Bag,
-    predictor: &Predictor,
+    models: &[ReplayModel],
     outputs: &ReplayOutputs,
     progress: bool,
 ) -> anyhow::Result<()> {
@@ -195,7 +282,7 @@ fn replay_one(
         live: args.live.live(),
         ..ReplayOptions::default()
     };
-    run_replay(bag, predictor, &options, outputs, progress)?;
+    run_replay(bag, models, &options, outputs, progress)?;
     Ok(())
 }
 
@@ -203,11 +290,14 @@ fn replay_one(
 /// table.
 pub fn run_replay(
     bag: &Bag,
-    predictor: &Predictor,
+    models: &[ReplayModel],
     options: &ReplayOptions,
     outputs: &ReplayOutputs,
     progress: bool,
 ) -> anyhow::Result<ReplayReport> {
+    let Some(predictor) = models.first().map(|m| m.predictor) else {
+        anyhow::bail!("a replay needs a model");
+    };
     let meta = bag.recording_meta();
     if meta.location_id != predictor.config.location_id {
         anyhow::bail!(
@@ -223,15 +313,8 @@ pub fn run_replay(
     let started = Instant::now();
     let bar = super::progress_bar(progress, "replaying");
     let mut report_progress = super::report_to(&bar);
-    let report = replay(
-        bag,
-        &site,
-        predictor,
-        options,
-        outputs,
-        &mut report_progress,
-    )
-    .with_context(|| format!("failed to replay {}", bag.path().display()))?;
+    let report = replay(bag, &site, models, options, outputs, &mut report_progress)
+        .with_context(|| format!("failed to replay {}", bag.path().display()))?;
     if let Some(bar) = &bar {
         bar.finish_and_clear();
     }
@@ -244,6 +327,10 @@ pub fn run_replay(
         "frames": report.frames,
         "predictions": report.predictions,
         "model": predictor.config.variant.name(),
+        "models": models
+            .iter()
+            .map(|m| serde_json::json!({"name": m.name, "variant": m.predictor.config.variant.name()}))
+            .collect::<Vec<_>>(),
         "figures": report.figures,
     });
     crate::fsio::write_atomically(

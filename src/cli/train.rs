@@ -203,10 +203,9 @@ pub fn run(args: TrainArgs, progress: bool) -> anyhow::Result<()> {
     predictor
         .save(&args.out)
         .context("failed to save the model")?;
-    let step_s = predictor.config.method.step_s();
     let test = evenly(set.indices(Split::Test), args.eval_samples);
-    let figures = evaluate_model(&predictor, &set, &test, step_s, false)
-        .context("failed to evaluate the model")?;
+    let figures =
+        evaluate_model(&predictor, &set, &test, false).context("failed to evaluate the model")?;
     let metrics = serde_json::json!({
         "test_samples": test_n,
         "evaluated_test_samples": test.len(),

@@ -189,9 +189,19 @@ pub fn run(args: TriageArgs, progress: bool) -> anyhow::Result<()> {
             format!("{} ({})", a.config.variant.name(), models[0].display()),
             format!("{} ({})", b.config.variant.name(), models[1].display()),
         ];
+        let short = super::replay::model_names(&models[..2]);
         let report = crate::triage::compare(
             &inputs,
-            [&a, &b],
+            [
+                crate::replay::ReplayModel {
+                    name: &short[0],
+                    predictor: &a,
+                },
+                crate::replay::ReplayModel {
+                    name: &short[1],
+                    predictor: &b,
+                },
+            ],
             names,
             &options,
             &args.output,

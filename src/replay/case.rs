@@ -5,7 +5,9 @@ use serde::Serialize;
 
 use super::window::TrackLabels;
 use crate::dataset::SampleSet;
-use crate::metrics::{Accumulator, Figures, SampleErrors, mixture_nll, truth_of};
+use crate::metrics::{
+    Accumulator, Diagnostics, Figures, ModelEvaluator, SampleErrors, maneuver_of, truth_of,
+};
 use crate::model::{Baseline, Prediction, Predictor, baseline_future};
 use crate::round::{AgentClass, Recording};
 use crate::site::Site;
@@ -15,6 +17,8 @@ use crate::site::Site;
 pub struct CaseRecord {
     /// Recording id.
     pub recording_id: u32,
+    /// The recording's location id (RounD's `locationId`).
+    pub location_id: u32,
     /// Track id of the ego.
     pub track_id: u32,
     /// Frame t.
@@ -55,8 +59,16 @@ pub struct CaseRecord {
     pub errors: SampleErrors,
     /// Mean negative log-likelihood of the truth under the mixture (NaN without steps).
     pub nll: f64,
+    /// brier-minFDE of the mixture, m (NaN without steps).
+    pub brier_min_fde_m: f64,
+    /// Mahalanobis radius of the truth in the most probable mode at the steps nearest 1, 2,
+    /// 3, 4 s (NaN where the truth ends earlier): inside the 1-sigma ellipse at most 1.
+    pub radius_at: [f64; 4],
     /// The baseline's errors.
     pub baseline_errors: SampleErrors,
+    /// The constant-velocity FDE within 4 s, whatever the baseline (the difficulty of the
+    /// case, in the spirit of UniTraj's Kalman difficulty), m.
+    pub cv_fde_m: f64,
 }
 
 impl CaseRecord {
@@ -94,45 +106,24 @@ pub(crate) struct Context<'a> {
     pub site: &'a Site,
 }
 
-/// The name of a predictor's main figures row: its mixture mean (3D-A-W for the anchor
-/// model, whose 3D-A-P row comes first), else the variant's name.
-pub(crate) fn main_figures_name(predictor: &Predictor) -> String {
-    let variant = predictor.config.variant;
-    match variant.uses_anchors() {
-        true => "3D-A-W".to_string(),
-        false => variant.name().to_string(),
-    }
-}
-
 /// The figures of a replay as they accumulate, and its cases.
 pub(crate) struct Measure {
-    pub main: Accumulator,
-    pub map: Option<Accumulator>,
+    pub model: ModelEvaluator,
     pub baseline: Accumulator,
     pub cases: Vec<CaseRecord>,
     baseline_kind: Baseline,
-    locations: usize,
 }
 
 impl Measure {
     /// Empty figures for `predictor` and `baseline`.
     pub fn new(predictor: &Predictor, baseline: Baseline) -> Measure {
         let method = &predictor.config.method;
-        let step_s = method.step_s();
-        let steps = method.future_steps;
-        let variant = predictor.config.variant;
-        let heading = variant.dims() == 3;
-        let main_name = main_figures_name(predictor);
-        let map = variant
-            .uses_anchors()
-            .then(|| Accumulator::new("3D-A-P", steps, step_s, heading));
+        let model = ModelEvaluator::new(predictor, Diagnostics::default());
         Measure {
-            main: Accumulator::new(&main_name, steps, step_s, heading),
-            map,
-            baseline: Accumulator::new(baseline.name(), steps, step_s, true),
+            baseline: Accumulator::new(baseline.name(), method.future_steps, method.step_s(), true),
+            model,
             cases: Vec::new(),
             baseline_kind: baseline,
-            locations: method.num_locations,
         }
     }
 
@@ -140,25 +131,13 @@ impl Measure {
     /// them), so that a replay's memory stays bounded by its window.
     pub fn forget_samples(&mut self) {
         self.cases.clear();
-        for accumulator in [
-            Some(&mut self.main),
-            self.map.as_mut(),
-            Some(&mut self.baseline),
-        ]
-        .into_iter()
-        .flatten()
-        {
-            accumulator.forget_sample_errors();
-        }
+        self.model.forget_sample_errors();
+        self.baseline.forget_sample_errors();
     }
 
     /// The figures: the predictor's (3D-A: -P, then -W) and the baseline's, last.
     pub fn figures(&self) -> Vec<Figures> {
-        let mut out = Vec::new();
-        if let Some(map) = &self.map {
-            out.push(map.figures());
-        }
-        out.push(self.main.figures());
+        let mut out = self.model.figures();
         out.push(self.baseline.figures());
         out
     }
@@ -173,61 +152,36 @@ impl Measure {
         prediction: &Prediction,
         b: usize,
     ) -> Measured {
-        let steps = set.future_steps;
         let (truth, mask) = truth_of(set, i);
-        let all_modes: Vec<Vec<[f32; 3]>> = (0..prediction.modes)
-            .map(|m| (0..steps).map(|s| prediction.point(b, m, s)).collect())
-            .collect();
-        let mixture = prediction.mixture_mean(b);
-        let multimodal = prediction.modes > 1;
-        let errors = self.main.add(
-            &mixture,
-            if multimodal { &all_modes } else { &[] },
-            &truth,
-            &mask,
-        );
+        let maneuver = maneuver_of(set, i);
+        let sample = self.model.add(prediction, b, &truth, &mask, maneuver);
         let base = baseline_future(set, i, self.baseline_kind);
         let baseline_errors = self.baseline.add(&base, &[], &truth, &mask);
-        let nll = mixture_nll(prediction, b, &truth, &mask);
-        self.main.add_nll(nll);
-        if let Some(map) = &mut self.map {
-            map.add(
-                &all_modes[prediction.map_mode(b, self.locations)],
-                &all_modes,
-                &truth,
-                &mask,
-            );
-            map.add_nll(nll);
-        }
+        let cv_fde_m = match self.baseline_kind {
+            Baseline::Cv => baseline_errors.fde_m,
+            _ => cv_fde(set, i, &truth, &mask),
+        };
         let (true_location, true_acceleration) = (set.location[i], set.acceleration[i]);
-        let mut heads = None;
-        if let Some(chosen) = prediction.map_maneuver(b) {
+        let heads = sample.chosen.map(|chosen| {
             let location = prediction.location_probabilities(b);
             let acceleration = prediction.acceleration_probabilities(b);
             let (pl, pa) = (chosen.location, chosen.acceleration);
-            let right = (
-                pl == usize::from(true_location),
-                pa == usize::from(true_acceleration),
-            );
-            self.main.add_maneuver(right.0, right.1);
-            if let Some(map) = &mut self.map {
-                map.add_maneuver(right.0, right.1);
-            }
             let p = |v: &[f32], k: usize| v.get(k).map(|&p| f64::from(p));
-            heads = Some((
+            (
                 pl,
                 pa,
                 p(location, usize::from(true_location)),
                 p(acceleration, usize::from(true_acceleration)),
                 p(location, pl),
                 p(acceleration, pa),
-            ));
-        }
+            )
+        });
         let meta = &set.meta[i];
         let recording = context.recording;
         let (entry_arm, exit_arm) = context.labels.route(meta.track_id);
         self.cases.push(CaseRecord {
             recording_id: meta.recording_id,
+            location_id: recording.meta.location_id,
             track_id: meta.track_id,
             frame: meta.frame,
             time_s: f64::from(meta.frame) / recording.meta.frame_rate_hz,
@@ -246,16 +200,30 @@ impl Measure {
             predicted_acceleration_probability: heads.and_then(|h| h.5),
             neighbours: set.neighbours(i).len(),
             speed_mps: meta.speed_mps,
-            errors,
-            nll,
+            errors: sample.errors,
+            nll: sample.nll,
+            brier_min_fde_m: sample.brier_min_fde_m,
+            radius_at: sample.calibration.radius_at,
             baseline_errors,
+            cv_fde_m,
         });
         Measured {
-            all_modes,
-            mixture,
+            all_modes: sample.all_modes,
+            mixture: sample.mixture,
             truth,
             mask,
             baseline: base,
         }
     }
+}
+
+/// The constant-velocity FDE of sample `i`: its displacement at the last step the truth has
+/// (NaN without one).
+fn cv_fde(set: &SampleSet, i: usize, truth: &[[f32; 3]], mask: &[f32]) -> f64 {
+    let valid = mask.iter().take_while(|&&m| m > 0.5).count();
+    let Some(last) = valid.checked_sub(1) else {
+        return f64::NAN;
+    };
+    let cv = baseline_future(set, i, Baseline::Cv);
+    f64::from(cv[last][0] - truth[last][0]).hypot(f64::from(cv[last][1] - truth[last][1]))
 }

@@ -15,9 +15,6 @@ fn world(pose: [f64; 3], p: [f32; 3]) -> [f64; 2] {
     [pose[0] + f64::from(p[0]), pose[1] + f64::from(p[1])]
 }
 
-/// Steps (0-based) whose ellipses are drawn: 1, 2, 3 and 4 s at 0.16 s per step.
-const ELLIPSE_STEPS: [usize; 4] = [5, 11, 18, 24];
-
 /// How one kind of stroke looks: colour, opacity and half width.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct Pen {
@@ -92,14 +89,43 @@ pub(crate) struct EgoDrawing {
     pub probabilities: Vec<f32>,
 }
 
-/// The predictions of one frame, one [`EgoDrawing`] per ego.
-#[derive(Default)]
+/// The predictions of one model at one frame, one [`EgoDrawing`] per ego.
 pub(crate) struct Drawing {
+    /// The model's name (its entity tree, `world/predictions/<model>`).
+    pub model: String,
+    /// How its mixture means look (white, or the model's colour beside other models).
+    pub mean_pen: Pen,
     /// The egos predicted at the frame, in the order they were added.
     pub egos: Vec<EgoDrawing>,
 }
 
+/// The pen of model `index`'s mixture means among `models` models: white alone, else the
+/// model's series colour.
+pub(crate) fn mean_pen(index: usize, models: usize) -> Pen {
+    match models {
+        1 => MEAN_PEN,
+        _ => Pen {
+            rgb: model_color(index),
+            ..MEAN_PEN
+        },
+    }
+}
+
+/// The colour of model `index` (its maneuver bars, its means beside other models).
+pub(crate) fn model_color(index: usize) -> Rgb {
+    crate::style::SERIES_COLORS[index % crate::style::SERIES_COLORS.len()]
+}
+
 impl Drawing {
+    /// No predictions yet, of `model` drawn with `mean_pen`.
+    pub fn new(model: &str, mean_pen: Pen) -> Drawing {
+        Drawing {
+            model: model.to_string(),
+            mean_pen,
+            egos: Vec::new(),
+        }
+    }
+
     /// Adds the prediction of sample `i` (sample `b` of `prediction`), drawing its `modes`
     /// most probable modes. Returns the mixture mean and the truth in the site frame.
     #[allow(clippy::too_many_arguments)]
@@ -124,6 +150,9 @@ impl Drawing {
                 .collect()
         };
         let valid = measured.mask.iter().take_while(|&&m| m > 0.5).count();
+        // The ellipses at the steps whose coverage the figures report (nearest 1..4 s).
+        let ellipse_steps =
+            crate::metrics::calibration::horizon_steps(steps, predictor.config.method.step_s());
         let probabilities = prediction.probabilities(b);
         let mut order: Vec<usize> = (0..prediction.modes).collect();
         order.sort_by(|x, y| probabilities[*y].total_cmp(&probabilities[*x]));
@@ -140,9 +169,8 @@ impl Drawing {
                     alpha,
                     radius_m: MODE_RADIUS_M,
                 };
-                let mut ellipses = Vec::with_capacity(2 * ELLIPSE_STEPS.len());
-                for &s in &ELLIPSE_STEPS {
-                    let s = s.min(steps - 1);
+                let mut ellipses = Vec::with_capacity(2 * ellipse_steps.len());
+                for s in ellipse_steps.map(|s| s - 1) {
                     let d = prediction.dims;
                     let base = ((b * prediction.modes + m) * steps + s) * d;
                     let (sx, sy) = (
@@ -198,14 +226,15 @@ impl Drawing {
             .min_by_key(|e| e.track_id)
     }
 
-    /// Logs the frame's predictions at the current time, each under its ego's entity, and
-    /// the focused ego's maneuver probabilities.
-    pub fn log(&self, rec: &rerun::RecordingStream) -> Result<(), VizError> {
+    /// Logs the frame's predictions at the current time, each as its own entity in the
+    /// model's tree, and the focused ego's maneuver probabilities in the model's colour
+    /// (`colour`).
+    pub fn log(&self, rec: &rerun::RecordingStream, colour: Rgb) -> Result<(), VizError> {
         for ego in &self.egos {
-            log_ego(rec, ego)?;
+            log_ego(rec, &self.model, self.mean_pen, ego)?;
         }
         if let Some(focus) = self.focus() {
-            viz::log_maneuvers(rec, &focus.probabilities)?;
+            viz::log_maneuvers(rec, &self.model, colour, &focus.probabilities)?;
         }
         Ok(())
     }
@@ -215,11 +244,16 @@ fn pen_color(pen: Pen) -> rerun::Color {
     viz::color(pen.rgb, pen.alpha)
 }
 
-/// Logs what one ego's prediction draws as one entity, `world/agents/<id>/prediction`
-/// (one log call per ego keeps an entity per road user affordable): the truth, the
-/// baseline, the anchors, the ellipses, the modes (labelled with their probabilities) and
-/// the mixture mean on top.
-fn log_ego(rec: &rerun::RecordingStream, ego: &EgoDrawing) -> Result<(), VizError> {
+/// Logs what one ego's prediction by `model` draws as one entity,
+/// `world/predictions/<model>/<id>` (one log call per ego keeps an entity per road user
+/// affordable): the truth, the baseline, the anchors, the ellipses, the modes (labelled with
+/// their probabilities) and the mixture mean on top, with `mean_pen`.
+fn log_ego(
+    rec: &rerun::RecordingStream,
+    model: &str,
+    mean_pen: Pen,
+    ego: &EgoDrawing,
+) -> Result<(), VizError> {
     let id = ego.track_id;
     let mut strips: Vec<&[[f64; 2]]> = vec![&ego.truth, &ego.baseline];
     let mut pens = vec![TRUTH_PEN, BASELINE_PEN];
@@ -242,11 +276,11 @@ fn log_ego(rec: &rerun::RecordingStream, ego: &EgoDrawing) -> Result<(), VizErro
         labels.push(format!("{id} p={:.2}", mode.probability));
     }
     strips.push(&ego.mean);
-    pens.push(MEAN_PEN);
+    pens.push(mean_pen);
     labels.push(String::new());
     viz::log_strokes(
         rec,
-        &viz::prediction_entity(id),
+        &viz::prediction_entity(model, id),
         &strips,
         &pens
             .iter()
@@ -256,13 +290,14 @@ fn log_ego(rec: &rerun::RecordingStream, ego: &EgoDrawing) -> Result<(), VizErro
     )
 }
 
-/// Clears the drawn prediction of each of `egos` at the current time.
+/// Clears `model`'s drawn prediction of each of `egos` at the current time.
 pub(crate) fn clear_predictions(
     rec: &rerun::RecordingStream,
+    model: &str,
     egos: impl IntoIterator<Item = u32>,
 ) -> Result<(), VizError> {
     for id in egos {
-        viz::clear(rec, &viz::prediction_entity(id))?;
+        viz::clear(rec, &viz::prediction_entity(model, id))?;
     }
     Ok(())
 }
@@ -274,7 +309,7 @@ pub(crate) fn log_rmse(
     running: &Figures,
     frame: &Figures,
 ) -> Result<(), VizError> {
-    let name = &running.name;
+    let name = viz::entity_part(&running.name);
     for h in 0..4 {
         if running.rmse_m[h].is_finite() {
             viz::log_scalar(
@@ -299,6 +334,51 @@ pub(crate) fn log_rmse(
         }
     }
     Ok(())
+}
+
+/// Logs the running shares of truths inside the most probable mode's 1- and 2-sigma
+/// ellipses per horizon (`coverage/<model>/inside_1_sigma/<h>s`), where the figures have
+/// them.
+pub(crate) fn log_coverage(
+    rec: &rerun::RecordingStream,
+    running: &Figures,
+) -> Result<(), VizError> {
+    let Some(coverage) = &running.coverage else {
+        return Ok(());
+    };
+    let name = viz::entity_part(&running.name);
+    for (h, at) in coverage.horizons.iter().enumerate() {
+        for (sigmas, share) in [(1, at.inside_1_sigma), (2, at.inside_2_sigma)] {
+            if share.is_finite() {
+                viz::log_scalar(
+                    rec,
+                    &format!("{}/{name}/inside_{sigmas}_sigma/{}s", viz::COVERAGE, h + 1),
+                    share,
+                )?;
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Logs the reliability diagram of the models' main rows (over every step), those that have
+/// one.
+pub(crate) fn log_reliability(
+    rec: &rerun::RecordingStream,
+    rows: &[Figures],
+) -> Result<(), VizError> {
+    let with: Vec<(&Figures, &crate::metrics::Coverage)> = rows
+        .iter()
+        .filter_map(|f| Some((f, f.coverage.as_ref()?)))
+        .collect();
+    let Some((_, first)) = with.first() else {
+        return Ok(());
+    };
+    let series: Vec<(String, Vec<f64>)> = with
+        .iter()
+        .map(|(f, c)| (f.name.clone(), c.reliability_all_steps.clone()))
+        .collect();
+    viz::log_reliability(rec, &first.levels, &series)
 }
 
 /// The 2 s history of the road user at `row`: every 4th frame back to 12 steps, oldest first.

@@ -14,8 +14,8 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 
 pub use case::CaseRecord;
-pub(crate) use case::{Context, Measure, main_figures_name};
-pub(crate) use draw::{Drawing, log_road_users};
+pub(crate) use case::{Context, Measure};
+pub(crate) use draw::{Drawing, log_road_users, mean_pen, model_color};
 pub use foxglove::{MODES_TOPIC, REPLAY_RECORD, RMSE_TOPIC};
 pub(crate) use window::{HISTORY_MARGIN_FRAMES, TrackLabels};
 
@@ -131,22 +131,27 @@ pub(crate) struct WindowPredictions {
     pub set: SampleSet,
     /// The kept samples, ordered by (frame, track id).
     pub kept: Vec<usize>,
-    /// The batches predicted.
-    pub batches: Vec<Prediction>,
+    /// The batches predicted, per predictor: `batches[model][batch]`.
+    pub batches: Vec<Vec<Prediction>>,
     /// (batch, index in it) of each kept sample.
     pub at: Vec<(usize, usize)>,
 }
 
-/// Predicts the samples of `recording` at frames w0..=w1 that `keep` accepts.
+/// Predicts the samples of `recording` at frames w0..=w1 that `keep` accepts, the same
+/// batches by each of `predictors` (which share the method's sample conventions; the
+/// samples are made once, with the first one's).
 pub(crate) fn predict_window(
-    predictor: &Predictor,
+    predictors: &[&Predictor],
     labels: &TrackLabels,
     site: &Site,
     recording: &Recording,
     (w0, w1): (u32, u32),
     keep: &dyn Fn(&crate::dataset::SampleMeta) -> bool,
 ) -> Result<WindowPredictions, ReplayError> {
-    let set = labels.samples(recording, site, &predictor.config.method);
+    let Some(first) = predictors.first() else {
+        return Err(ReplayError::Options("no model to predict with".to_string()));
+    };
+    let set = labels.samples(recording, site, &first.config.method);
     let mut kept: Vec<usize> = (0..set.len())
         .filter(|&i| {
             let m = &set.meta[i];
@@ -155,13 +160,15 @@ pub(crate) fn predict_window(
         .collect();
     // Samples come track by track; drawing goes frame by frame.
     kept.sort_by_key(|&i| (set.meta[i].frame, set.meta[i].track_id));
-    let mut batches = Vec::new();
+    let mut batches: Vec<Vec<Prediction>> = predictors.iter().map(|_| Vec::new()).collect();
     let mut at = Vec::with_capacity(kept.len());
-    for chunk in kept.chunks(256) {
-        let batch = crate::dataset::make_batch(&set, chunk, predictor.device())
-            .map_err(ModelError::from)?;
-        batches.push(predictor.predict(&batch)?);
-        at.extend((0..chunk.len()).map(|b| (batches.len() - 1, b)));
+    for (n, chunk) in kept.chunks(256).enumerate() {
+        let batch =
+            crate::dataset::make_batch(&set, chunk, first.device()).map_err(ModelError::from)?;
+        for (predictor, out) in predictors.iter().zip(&mut batches) {
+            out.push(predictor.predict(&batch)?);
+        }
+        at.extend((0..chunk.len()).map(|b| (n, b)));
     }
     Ok(WindowPredictions {
         set,
@@ -177,15 +184,18 @@ type WindowVisitor<'a> = dyn FnMut(&Recording, &TrackLabels, (u32, u32), WindowP
     + 'a;
 
 /// Walks the replay's frames window by window: `visit` gets each window's recording, its
-/// frame range and its predictions.
+/// frame range and the predictions of each of `predictors`.
 fn for_each_window(
     bag: &Bag,
     site: &Site,
-    predictor: &Predictor,
+    predictors: &[&Predictor],
     options: &ReplayOptions,
     progress: &mut dyn FnMut(u64, u64),
     visit: &mut WindowVisitor,
 ) -> Result<(u32, u32), ReplayError> {
+    let Some(predictor) = predictors.first() else {
+        return Err(ReplayError::Options("no model to replay".to_string()));
+    };
     let (first, last) = frame_range(bag, predictor, options)?;
     let method = &predictor.config.method;
     let tracks_meta = bag.tracks_meta()?;
@@ -205,7 +215,7 @@ fn for_each_window(
         let end = w1 + method.downsample as u32 * method.future_steps as u32;
         let recording = bag.recording((w0.saturating_sub(HISTORY_MARGIN_FRAMES), end))?;
         reader.cover(end, &mut labels)?;
-        let predictions = predict_window(predictor, &labels, site, &recording, (w0, w1), &keep)?;
+        let predictions = predict_window(predictors, &labels, site, &recording, (w0, w1), &keep)?;
         visit(&recording, &labels, (w0, w1), predictions)?;
         progress(u64::from(w1 - first + 1), total);
         w0 = w1 + 1;
@@ -244,7 +254,7 @@ pub(crate) fn measure_into(
     for_each_window(
         bag,
         site,
-        predictor,
+        &[predictor],
         options,
         progress,
         &mut |recording, labels, _, p| {
@@ -254,19 +264,19 @@ pub(crate) fn measure_into(
                 site,
             };
             for (&i, &(batch, b)) in p.kept.iter().zip(&p.at) {
-                measure.add(&context, &p.set, i, &p.batches[batch], b);
+                measure.add(&context, &p.set, i, &p.batches[0][batch], b);
             }
             Ok(())
         },
     )
 }
 
-/// The recording id of a replay: made from the input recording, the model and the options,
-/// so that two replays opened together never merge (`replay-02-3d-a-<fingerprint>`), and
+/// The recording id of a replay: made from the input recording, the models and the
+/// options, so that two replays opened together never merge (`replay-02-3d-a-<hash>`), and
 /// the same replay always gets the same one.
 fn recording_id(
     meta: &crate::round::RecordingMeta,
-    predictor: &Predictor,
+    models: &[ReplayModel],
     options: &ReplayOptions,
     frames: (u32, u32),
 ) -> Result<String, ReplayError> {
@@ -276,7 +286,12 @@ fn recording_id(
         hash.write(name.as_bytes());
         hash.write(value.as_bytes());
     }
-    hash.write(&predictor.fingerprint()?.to_le_bytes());
+    for model in models {
+        hash.write(&model.predictor.fingerprint()?.to_le_bytes());
+        if models.len() > 1 {
+            hash.write(model.name.as_bytes());
+        }
+    }
     hash.write(
         format!(
             "{frames:?} {:?} {} {} {}",
@@ -287,12 +302,70 @@ fn recording_id(
         )
         .as_bytes(),
     );
+    let variants: Vec<String> = models
+        .iter()
+        .map(|m| m.predictor.config.variant.name().to_lowercase())
+        .collect();
     Ok(format!(
         "replay-{:02}-{}-{:016x}",
         meta.recording_id,
-        predictor.config.variant.name().to_lowercase(),
+        variants.join("+"),
         hash.0
     ))
+}
+
+/// The most models one replay draws side by side.
+pub const MAX_MODELS: usize = 4;
+
+/// A model a replay draws: its predictor and its name (its entity tree
+/// `world/predictions/<name>`, its view, and beside other models its figure rows).
+#[derive(Clone, Copy)]
+pub struct ReplayModel<'a> {
+    /// The name (the model directory's name, as the command line gives it).
+    pub name: &'a str,
+    /// The predictor.
+    pub predictor: &'a Predictor,
+}
+
+/// Checks that `models` can be replayed together: one to [`MAX_MODELS`], distinct names,
+/// one location and one sample convention (the samples are made once for all).
+pub fn check_models(models: &[ReplayModel]) -> Result<(), ReplayError> {
+    let Some(first) = models.first() else {
+        return Err(ReplayError::Options("a replay needs a model".to_string()));
+    };
+    if models.len() > MAX_MODELS {
+        return Err(ReplayError::Options(format!(
+            "{} models given: a replay draws at most {MAX_MODELS} side by side",
+            models.len()
+        )));
+    }
+    for (k, model) in models.iter().enumerate().skip(1) {
+        if models[..k].iter().any(|m| m.name == model.name) {
+            return Err(ReplayError::Options(format!(
+                "two models are named {}: give models with distinct directory names",
+                model.name
+            )));
+        }
+        let (a, b) = (&first.predictor.config, &model.predictor.config);
+        if a.location_id != b.location_id {
+            return Err(ReplayError::Options(format!(
+                "the model {} is for {}, but {} is for {}: replay models of one location together",
+                model.name,
+                crate::round::location_label(b.location_id),
+                first.name,
+                crate::round::location_label(a.location_id)
+            )));
+        }
+        if a.method != b.method {
+            return Err(ReplayError::Options(format!(
+                "the model {} makes its samples with other conventions than {} (method: {}): replay models of one method together",
+                model.name,
+                first.name,
+                crate::config::differences(&a.method, &b.method).join(", ")
+            )));
+        }
+    }
+    Ok(())
 }
 
 /// Where a replay writes: a Rerun recording, a review MCAP for Foxglove, or both.
@@ -304,12 +377,13 @@ pub struct ReplayOutputs {
     pub mcap: Option<PathBuf>,
 }
 
-/// Replays `bag` through `predictor` into `outputs` (each written through a temporary file;
-/// none is left half-written when the replay fails).
+/// Replays `bag` through `models` (drawn side by side, see [`check_models`]) into `outputs`
+/// (each written through a temporary file; none is left half-written when the replay
+/// fails). A review MCAP holds one model's predictions.
 pub fn replay(
     bag: &Bag,
     site: &Site,
-    predictor: &Predictor,
+    models: &[ReplayModel],
     options: &ReplayOptions,
     outputs: &ReplayOutputs,
     progress: &mut dyn FnMut(u64, u64),
@@ -323,6 +397,13 @@ pub fn replay(
             "a replay needs an output: a .rrd, a .mcap or both".to_string(),
         ));
     }
+    check_models(models)?;
+    if models.len() > 1 && outputs.mcap.is_some() {
+        return Err(ReplayError::Options(format!(
+            "the review MCAP holds one model's predictions, but {} models are replayed: write a .rrd, or replay each model into its own .mcap",
+            models.len()
+        )));
+    }
     crate::fsio::write_all_via_temporary(
         &paths,
         |tmps| {
@@ -332,7 +413,7 @@ pub fn replay(
             replay_into(
                 bag,
                 site,
-                predictor,
+                models,
                 options,
                 rrd.map(PathBuf::as_path),
                 mcap.map(PathBuf::as_path),
@@ -346,37 +427,59 @@ pub fn replay(
     )
 }
 
+/// What one model of a replay keeps as the replay goes.
+struct ModelTrack<'a> {
+    model: ReplayModel<'a>,
+    measure: Measure,
+    worst: WorstPaths,
+    /// The egos whose prediction is on screen.
+    drawn: Vec<u32>,
+    /// Whether its maneuver chart is on screen.
+    chart: bool,
+    colour: crate::style::Rgb,
+    mean_pen: draw::Pen,
+}
+
 /// The replay proper, into the temporary files.
 fn replay_into(
     bag: &Bag,
     site: &Site,
-    predictor: &Predictor,
+    models: &[ReplayModel],
     options: &ReplayOptions,
     rrd: Option<&Path>,
     mcap: Option<&Path>,
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<ReplayReport, ReplayError> {
     let meta = bag.recording_meta().clone();
+    let predictor = models[0].predictor;
     let (first, last) = frame_range(bag, predictor, options)?;
     let background = bag.display_background_png()?.unwrap_or_default();
-    let id = recording_id(&meta, predictor, options, (first, last))?;
+    let id = recording_id(&meta, models, options, (first, last))?;
     // Without a .rrd the Rerun calls go to a disabled stream (no-ops).
     let rec = match rrd {
         Some(path) => viz::create(path, viz::REPLAY_APPLICATION, &id, options.live.as_ref())?,
         None => rerun::RecordingStream::disabled(),
     };
-    viz::send_blueprint(&rec, options.live.is_some())?;
+    let names: Vec<String> = models.iter().map(|m| m.name.to_string()).collect();
+    viz::send_blueprint(&rec, options.live.is_some(), &names)?;
     viz::log_site(&rec, site, &background)?;
-    if let Some(anchors) = &predictor.anchors {
+    if let Some(anchors) = models.iter().find_map(|m| m.predictor.anchors.as_ref()) {
         viz::log_anchor_legend(&rec, site, anchors)?;
     }
     let tracks = options
         .tracks
         .as_ref()
         .map_or("all".to_string(), |t| format!("{t:?}"));
+    let described: Vec<String> = models
+        .iter()
+        .map(|m| match models.len() {
+            1 => m.predictor.config.variant.name().to_string(),
+            _ => format!("{} ({})", m.name, m.predictor.config.variant.name()),
+        })
+        .collect();
     let parameters = format!(
         "model: {}\nframes: {first}..={last}\nprediction every {} frames\nmodes drawn: {}\nbaseline: {}\ntracks: {tracks}",
-        predictor.config.variant.name(),
+        described.join(", "),
         options.rate_frames,
         options.modes,
         options.baseline.name(),
@@ -417,16 +520,32 @@ fn replay_into(
         )?),
         None => None,
     };
-    let mut measure = Measure::new(predictor, options.baseline);
-    let mut worst = WorstPaths::default();
+    let several = models.len() > 1;
+    let mut states: Vec<ModelTrack> = models
+        .iter()
+        .enumerate()
+        .map(|(k, &model)| {
+            let mut measure = Measure::new(model.predictor, options.baseline);
+            if several {
+                measure.model.prefix_rows(model.name);
+            }
+            ModelTrack {
+                model,
+                measure,
+                worst: WorstPaths::default(),
+                drawn: Vec::new(),
+                chart: false,
+                colour: draw::model_color(k),
+                mean_pen: draw::mean_pen(k, models.len()),
+            }
+        })
+        .collect();
     let mut predictions = 0;
-    // The egos whose prediction is on screen, and whether the maneuver chart is.
-    let mut drawn: Vec<u32> = Vec::new();
-    let mut chart = false;
+    let predictors: Vec<&Predictor> = models.iter().map(|m| m.predictor).collect();
     let frames = for_each_window(
         bag,
         site,
-        predictor,
+        &predictors,
         options,
         progress,
         &mut |recording, labels, (w0, w1), p| {
@@ -451,7 +570,17 @@ fn replay_into(
                     &[]
                 };
                 let gone = log_road_users(&rec, recording, rows, previous)?;
-                drawn.retain(|id| !gone.contains(id));
+                // A road user that left takes its predictions with it, in every model.
+                for state in &mut states {
+                    let left: Vec<u32> = state
+                        .drawn
+                        .iter()
+                        .copied()
+                        .filter(|id| gone.contains(id))
+                        .collect();
+                    draw::clear_predictions(&rec, state.model.name, left)?;
+                    state.drawn.retain(|id| !gone.contains(id));
+                }
                 if let Some(review) = review.as_mut() {
                     review.road_users(recording, &metadata, frame, rows)?;
                 }
@@ -462,61 +591,78 @@ fn replay_into(
                 if !frame.is_multiple_of(options.rate_frames) {
                     continue;
                 }
-                let mut drawing = Drawing::default();
-                let mut frame_main = measure.main.empty_like("frame");
-                let mut frame_baseline = measure.baseline.empty_like("frame");
-                for (&i, &(batch, b)) in p.kept[start..k].iter().zip(&p.at[start..k]) {
-                    let prediction = &p.batches[batch];
-                    let measured = measure.add(&context, &p.set, i, prediction, b);
-                    frame_main.add(&measured.mixture, &[], &measured.truth, &measured.mask);
-                    frame_baseline.add(&measured.baseline, &[], &measured.truth, &measured.mask);
-                    let paths = drawing.add(
-                        predictor,
-                        &p.set,
-                        i,
-                        prediction,
-                        b,
-                        &measured,
-                        options.modes,
-                    );
-                    if let Some(case) = measure.cases.last() {
-                        worst.add(case, paths);
+                for (m, state) in states.iter_mut().enumerate() {
+                    let measure = &mut state.measure;
+                    let model = state.model;
+                    let mut drawing = Drawing::new(model.name, state.mean_pen);
+                    let mut frame_main = measure.model.main().empty_like("frame");
+                    let mut frame_baseline = measure.baseline.empty_like("frame");
+                    for (&i, &(batch, b)) in p.kept[start..k].iter().zip(&p.at[start..k]) {
+                        let prediction = &p.batches[m][batch];
+                        let measured = measure.add(&context, &p.set, i, prediction, b);
+                        frame_main.add(&measured.mixture, &[], &measured.truth, &measured.mask);
+                        frame_baseline.add(
+                            &measured.baseline,
+                            &[],
+                            &measured.truth,
+                            &measured.mask,
+                        );
+                        let paths = drawing.add(
+                            model.predictor,
+                            &p.set,
+                            i,
+                            prediction,
+                            b,
+                            &measured,
+                            options.modes,
+                        );
+                        if let Some(case) = measure.cases.last() {
+                            state.worst.add(case, paths);
+                        }
                     }
-                }
-                // An ego predicted before but not now (it has left, or its future is not
-                // known) has its prediction cleared, not left on screen until the end.
-                let now: Vec<u32> = drawing.egos.iter().map(|e| e.track_id).collect();
-                draw::clear_predictions(
-                    &rec,
-                    drawn.iter().copied().filter(|id| !now.contains(id)),
-                )?;
-                drawn = now;
-                if drawing.egos.is_empty() {
-                    if chart {
-                        viz::clear(&rec, viz::MANEUVERS)?;
-                        chart = false;
-                    }
-                    continue;
-                }
-                drawing.log(&rec)?;
-                chart = drawing.focus().is_some();
-                let (running_main, running_baseline) =
-                    (measure.main.figures(), measure.baseline.figures());
-                let (now_main, now_baseline) = (frame_main.figures(), frame_baseline.figures());
-                draw::log_rmse(&rec, &running_main, &now_main)?;
-                draw::log_rmse(&rec, &running_baseline, &now_baseline)?;
-                if let Some(review) = review.as_mut() {
-                    let cases = &measure.cases[measure.cases.len() - drawing.egos.len()..];
-                    review.predictions(frame, &drawing, cases)?;
-                    review.rmse(
-                        frame,
-                        (&running_main, &now_main),
-                        (&running_baseline, &now_baseline),
+                    // An ego predicted before but not now (it has left, or its future is
+                    // not known) has its prediction cleared, not left on screen until the
+                    // end.
+                    let now: Vec<u32> = drawing.egos.iter().map(|e| e.track_id).collect();
+                    draw::clear_predictions(
+                        &rec,
+                        model.name,
+                        state.drawn.iter().copied().filter(|id| !now.contains(id)),
                     )?;
+                    state.drawn = now;
+                    if drawing.egos.is_empty() {
+                        if state.chart {
+                            viz::clear(&rec, &viz::maneuvers_entity(model.name))?;
+                            state.chart = false;
+                        }
+                        continue;
+                    }
+                    drawing.log(&rec, state.colour)?;
+                    state.chart = drawing.focus().is_some();
+                    let (running_main, running_baseline) =
+                        (measure.model.main().figures(), measure.baseline.figures());
+                    let (now_main, now_baseline) = (frame_main.figures(), frame_baseline.figures());
+                    draw::log_rmse(&rec, &running_main, &now_main)?;
+                    // The baseline's figures are the same for every model: drawn once.
+                    if m == 0 {
+                        draw::log_rmse(&rec, &running_baseline, &now_baseline)?;
+                    }
+                    draw::log_coverage(&rec, &running_main)?;
+                    if let Some(review) = review.as_mut() {
+                        let cases = &measure.cases[measure.cases.len() - drawing.egos.len()..];
+                        review.predictions(frame, &drawing, cases)?;
+                        review.rmse(
+                            frame,
+                            (&running_main, &now_main),
+                            (&running_baseline, &now_baseline),
+                        )?;
+                    }
+                    // The figures have counted them; what was drawn is kept by `worst`.
+                    if m == 0 {
+                        predictions += measure.cases.len();
+                    }
+                    measure.forget_samples();
                 }
-                // The figures have counted them; what was drawn is kept by `worst`.
-                predictions += measure.cases.len();
-                measure.forget_samples();
             }
             // The rows of the road users that left stay in the batcher until flushed: a
             // flush per window bounds the memory by the window (and is deterministic).
@@ -524,8 +670,22 @@ fn replay_into(
             Ok(())
         },
     )?;
-    let figures = measure.figures();
-    let report_md = report_markdown(&rec, &meta, &figures, &parameters, &worst.into_sorted())?;
+    // Every model's rows, then the baseline's (the same for all) once.
+    let mut figures: Vec<Figures> = states
+        .iter()
+        .flat_map(|state| state.measure.model.figures())
+        .collect();
+    figures.push(states[0].measure.baseline.figures());
+    let mains: Vec<Figures> = states
+        .iter()
+        .map(|state| state.measure.model.main().figures())
+        .collect();
+    draw::log_reliability(&rec, &mains)?;
+    let worst: Vec<(&str, Vec<WorstCase>)> = states
+        .into_iter()
+        .map(|state| (state.model.name, state.worst.into_sorted()))
+        .collect();
+    let report_md = report_markdown(&rec, &meta, &figures, &parameters, &worst)?;
     viz::log_report(&rec, viz::REPORT, &report_md)?;
     rec.flush_blocking().map_err(viz::rerun_error)?;
     drop(rec);
@@ -597,41 +757,55 @@ impl WorstPaths {
     }
 }
 
-/// The replay's report: the figures, the parameters and the ten worst cases, each logged as
-/// its own entity at its time (its prediction and its truth) and linked from the table.
+/// The replay's report: the figures, the parameters and each model's ten worst cases, each
+/// logged as its own entity at its time (its prediction and its truth) and linked from the
+/// table.
 fn report_markdown(
     rec: &rerun::RecordingStream,
     meta: &crate::round::RecordingMeta,
     figures: &[Figures],
     parameters: &str,
-    worst: &[WorstCase],
+    worst: &[(&str, Vec<WorstCase>)],
 ) -> Result<String, ReplayError> {
     let mut report_md = format!(
-        "# Replay of recording {:02}\n\n```\n{}```\n\n## Parameters\n\n```\n{parameters}\n```\n\n## Worst cases (FDE)\n\n| track | frame | time (s) | FDE (m) | baseline FDE (m) |\n|---|---|---|---|---|\n",
+        "# Replay of recording {:02}\n\n```\n{}```\n\n## Parameters\n\n```\n{parameters}\n```\n",
         meta.recording_id,
         table(figures)
     );
-    for (rank, WorstCase { case, paths, .. }) in worst.iter().enumerate() {
-        let entity = format!("{}/{}", viz::WORST, rank + 1);
-        viz::set_frame(rec, case.frame, meta.frame_rate_hz);
-        viz::log_paths(
-            rec,
-            &entity,
-            paths,
-            &[
-                viz::color([255, 64, 64], 255),
-                viz::color([20, 20, 20], 200),
-            ],
-            0.3,
-            Some(vec![
-                format!("worst {}: track {} (prediction)", rank + 1, case.track_id),
-                "truth".to_string(),
-            ]),
-        )?;
+    for (model, cases) in worst {
+        let title = match worst.len() {
+            1 => String::new(),
+            _ => format!(", {model}"),
+        };
         report_md.push_str(&format!(
-            "| [{}](recording://{entity}) | {} | {:.2} | {:.2} | {:.2} |\n",
-            case.track_id, case.frame, case.time_s, case.errors.fde_m, case.baseline_errors.fde_m
+            "\n## Worst cases (FDE{title})\n\n| track | frame | time (s) | FDE (m) | baseline FDE (m) |\n|---|---|---|---|---|\n"
         ));
+        for (rank, WorstCase { case, paths, .. }) in cases.iter().enumerate() {
+            let entity = viz::worst_entity(model, rank + 1);
+            viz::set_frame(rec, case.frame, meta.frame_rate_hz);
+            viz::log_paths(
+                rec,
+                &entity,
+                paths,
+                &[
+                    viz::color([255, 64, 64], 255),
+                    viz::color([20, 20, 20], 200),
+                ],
+                0.3,
+                Some(vec![
+                    format!("worst {}: track {} (prediction)", rank + 1, case.track_id),
+                    "truth".to_string(),
+                ]),
+            )?;
+            report_md.push_str(&format!(
+                "| [{}](recording://{entity}) | {} | {:.2} | {:.2} | {:.2} |\n",
+                case.track_id,
+                case.frame,
+                case.time_s,
+                case.errors.fde_m,
+                case.baseline_errors.fde_m
+            ));
+        }
     }
     Ok(report_md)
 }

@@ -7,11 +7,10 @@ use std::path::{Path, PathBuf};
 
 use polars::prelude::*;
 
-use super::group::Grouping;
+use super::group::{DifficultyBins, Grouping};
 use super::names::maneuver_name;
 use super::{Input, TableError, TriageError, TriageOptions, io_error, measure};
-use crate::model::Predictor;
-use crate::replay::CaseRecord;
+use crate::replay::{CaseRecord, ReplayModel};
 
 /// What a comparison found and wrote.
 #[derive(Debug, Clone)]
@@ -50,19 +49,20 @@ fn cell(v: f64) -> String {
     }
 }
 
-/// Compares `predictors` (A, B, with display names `names`) on `inputs`; writes
-/// `compare.md`, `compare.parquet` (or `.csv`) and `a_worse.rrd` (the cases where A loses
-/// most against B, one per track, drawn with A's prediction) into `out_dir`.
+/// Compares `models` (A, B, with display names `names`) on `inputs`; writes
+/// `compare.md`, `compare.parquet` (or `.csv`), `a_worse.rrd` (the cases where A loses
+/// most against B, one per track, drawn with both models' predictions) and `b_worse.rrd`
+/// (where B loses most) into `out_dir`.
 pub fn compare(
     inputs: &[Input],
-    predictors: [&Predictor; 2],
+    models: [ReplayModel; 2],
     names: [String; 2],
     options: &TriageOptions,
     out_dir: &Path,
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<CompareReport, TriageError> {
-    let a = measure(inputs, predictors[0], options, progress)?;
-    let b = measure(inputs, predictors[1], options, progress)?;
+    let a = measure(inputs, models[0].predictor, options, progress)?;
+    let b = measure(inputs, models[1].predictor, options, progress)?;
     let key = |c: &CaseRecord| (c.recording_id, c.track_id, c.frame);
     let in_b: HashMap<(u32, u32, u32), usize> = b
         .cases
@@ -111,21 +111,34 @@ pub fn compare(
     let md_path = out_dir.join("compare.md");
     let md = markdown(&report, options, &diffs);
     crate::fsio::write_atomically(&md_path, md.as_bytes())?;
-    // The cases where A loses most, in a worst-case recording drawn with A's prediction.
-    let rrd = out_dir.join("a_worse.rrd");
-    let mut seen = std::collections::HashSet::new();
-    let top: Vec<usize> = report
-        .a_worse
-        .iter()
-        .map(|&p| report.pairs[p].0)
-        .filter(|&i| {
-            let c = &report.cases[0][i];
-            seen.insert((c.recording_id, c.track_id))
-        })
-        .take(options.top)
-        .collect();
-    super::worst::write(inputs, predictors[0], &report.cases[0], &top, options, &rrd)?;
-    report.files = vec![md_path, table_path, rrd];
+    // The cases where A loses most (and where B does), one per track, each drawn with both
+    // models' predictions side by side (the loser's view first).
+    let mut files = vec![md_path, table_path];
+    for (loser, file) in [(0, "a_worse.rrd"), (1, "b_worse.rrd")] {
+        let rrd = out_dir.join(file);
+        let losses = if loser == 0 {
+            &report.a_worse
+        } else {
+            &report.b_worse
+        };
+        let mut seen = std::collections::HashSet::new();
+        let top: Vec<usize> = losses
+            .iter()
+            .map(|&p| {
+                let (a, b) = report.pairs[p];
+                if loser == 0 { a } else { b }
+            })
+            .filter(|&i| {
+                let c = &report.cases[loser][i];
+                seen.insert((c.recording_id, c.track_id))
+            })
+            .take(options.top)
+            .collect();
+        let order = [models[loser], models[1 - loser]];
+        super::worst::write(inputs, &order, &report.cases[loser], &top, options, &rrd)?;
+        files.push(rrd);
+    }
+    report.files = files;
     Ok(report)
 }
 
@@ -253,6 +266,8 @@ fn markdown(report: &CompareReport, options: &TriageOptions, diffs: &[f64]) -> S
         md.push('\n');
     }
     let _ = writeln!(md, "## Groups\n");
+    let a_cases: Vec<usize> = finite.iter().map(|&p| report.pairs[p].0).collect();
+    let bins = DifficultyBins::of(&report.cases[0], &a_cases);
     for grouping in Grouping::ALL {
         if grouping == Grouping::VersusBaseline || grouping == Grouping::Maneuver {
             continue;
@@ -260,7 +275,7 @@ fn markdown(report: &CompareReport, options: &TriageOptions, diffs: &[f64]) -> S
         let mut groups: std::collections::BTreeMap<(u32, String), Vec<usize>> = Default::default();
         for &p in &finite {
             groups
-                .entry(grouping.key(&report.cases[0][report.pairs[p].0]))
+                .entry(grouping.key(&report.cases[0][report.pairs[p].0], &bins))
                 .or_default()
                 .push(p);
         }

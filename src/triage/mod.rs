@@ -15,7 +15,7 @@ mod worst;
 use std::path::{Path, PathBuf};
 
 pub use compare::{CompareReport, compare};
-pub use group::{GroupStats, Grouping, group, stats};
+pub use group::{DIFFICULTY_BINS, DifficultyBins, GroupStats, Grouping, group, stats};
 pub use plot::PlotError;
 pub use select::{Filter, ManeuverFilter, Metric, rank};
 pub use table::{COLUMNS, TableError, frame};
@@ -212,7 +212,7 @@ pub fn triage(
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<TriageReport, TriageError> {
     let measured = measure(inputs, predictor, options, progress)?;
-    let model = crate::replay::main_figures_name(predictor);
+    let model = crate::metrics::main_row_name(predictor);
     let cases = measured.cases;
     let selected: Vec<usize> = (0..cases.len())
         .filter(|&i| options.filter.accepts(&cases[i]))
@@ -242,7 +242,12 @@ pub fn triage(
     table::write(&mut df, &table_path, options.csv)?;
     files.push(table_path);
     let rrd = out_dir.join("worst.rrd");
-    worst::write(inputs, predictor, &cases, &worst, options, &rrd)?;
+    let name = predictor.config.variant.name().to_lowercase();
+    let models = [crate::replay::ReplayModel {
+        name: &name,
+        predictor,
+    }];
+    worst::write(inputs, &models, &cases, &worst, options, &rrd)?;
     files.push(rrd);
     let mut report = TriageReport {
         predictions: cases.len(),

@@ -1,7 +1,8 @@
-//! The report's plots as SVG (plotters): error by horizon, bars by group, and heat maps
-//! (error by maneuver, the maneuver confusion matrices).
+//! The report's plots as SVG (plotters): error by horizon, bars by group, heat maps (error
+//! by maneuver, the maneuver confusion matrices) and the reliability of the uncertainty.
 
 use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 /// A plot that could not be drawn.
@@ -21,12 +22,11 @@ fn plot_error(name: &str) -> impl Fn(String) -> PlotError + '_ {
     }
 }
 
-const SERIES: [RGBColor; 4] = [
-    RGBColor(200, 40, 40),
-    RGBColor(40, 90, 200),
-    RGBColor(120, 120, 120),
-    RGBColor(30, 150, 80),
-];
+/// The colour of series `k` (the style's series colours, in order).
+fn series_color(k: usize) -> RGBColor {
+    let [r, g, b] = crate::style::SERIES_COLORS[k % crate::style::SERIES_COLORS.len()];
+    RGBColor(r, g, b)
+}
 
 fn draw<F>(name: &str, size: (u32, u32), body: F) -> Result<String, PlotError>
 where
@@ -42,6 +42,38 @@ where
             .map_err(|e| plot_error(name)(e.to_string()))?;
     }
     Ok(svg)
+}
+
+/// A chart with two real axes.
+type Chart<'a, 'b> = ChartContext<'a, SVGBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// Draws named polylines with a dot of `dot` px at each point, in the series colours, and
+/// the legend (upper left).
+fn draw_lines<'a, 'b: 'a>(
+    chart: &mut Chart<'a, 'b>,
+    lines: &[(&str, Vec<(f64, f64)>)],
+    dot: i32,
+) -> Result<(), String> {
+    for (k, (name, points)) in lines.iter().enumerate() {
+        let color = series_color(k);
+        chart
+            .draw_series(LineSeries::new(points.clone(), color.stroke_width(2)))
+            .map_err(|e| e.to_string())?
+            .label(*name)
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+            });
+        chart
+            .draw_series(points.iter().map(|p| Circle::new(*p, dot, color.filled())))
+            .map_err(|e| e.to_string())?;
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| e.to_string())
 }
 
 /// Lines of RMSE (m) at 1..4 s, one per named series.
@@ -68,32 +100,67 @@ pub fn horizons(title: &str, series: &[(String, [f64; 4])]) -> Result<String, Pl
             .y_desc("RMSE (m)")
             .draw()
             .map_err(|e| e.to_string())?;
-        for (k, (name, values)) in series.iter().enumerate() {
-            let color = SERIES[k % SERIES.len()];
-            let points: Vec<(f64, f64)> = values
-                .iter()
-                .enumerate()
-                .filter(|(_, v)| v.is_finite())
-                .map(|(h, v)| ((h + 1) as f64, *v))
-                .collect();
-            chart
-                .draw_series(LineSeries::new(points.clone(), color.stroke_width(2)))
-                .map_err(|e| e.to_string())?
-                .label(name.as_str())
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-                });
-            chart
-                .draw_series(points.iter().map(|p| Circle::new(*p, 4, color.filled())))
-                .map_err(|e| e.to_string())?;
-        }
+        let lines: Vec<(&str, Vec<(f64, f64)>)> = series
+            .iter()
+            .map(|(name, values)| {
+                let points = values
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, v)| v.is_finite())
+                    .map(|(h, v)| ((h + 1) as f64, *v))
+                    .collect();
+                (name.as_str(), points)
+            })
+            .collect();
+        draw_lines(&mut chart, &lines, 4)
+    })
+}
+
+/// A reliability diagram: the observed share of truths at or below each expected coverage
+/// level, one line per named series, against the diagonal of calibrated uncertainty.
+pub fn reliability(
+    title: &str,
+    levels: &[f64],
+    series: &[(String, Vec<f64>)],
+) -> Result<String, PlotError> {
+    draw(title, (520, 480), |root| {
+        let mut chart = ChartBuilder::on(root)
+            .caption(title, ("sans-serif", 18))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(50)
+            .build_cartesian_2d(0.0f64..1.0f64, 0.0f64..1.0f64)
+            .map_err(|e| e.to_string())?;
         chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
+            .configure_mesh()
+            .x_labels(6)
+            .y_labels(6)
+            .x_desc("expected coverage (Gaussian)")
+            .y_desc("observed share of truths")
             .draw()
-            .map_err(|e| e.to_string())
+            .map_err(|e| e.to_string())?;
+        let grey = RGBColor(150, 150, 150);
+        chart
+            .draw_series(LineSeries::new(
+                [(0.0, 0.0), (1.0, 1.0)],
+                grey.stroke_width(1),
+            ))
+            .map_err(|e| e.to_string())?
+            .label("calibrated")
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], grey));
+        let lines: Vec<(&str, Vec<(f64, f64)>)> = series
+            .iter()
+            .map(|(name, observed)| {
+                let points = levels
+                    .iter()
+                    .zip(observed)
+                    .filter(|(_, v)| v.is_finite())
+                    .map(|(l, v)| (*l, *v))
+                    .collect();
+                (name.as_str(), points)
+            })
+            .collect();
+        draw_lines(&mut chart, &lines, 3)
     })
 }
 
@@ -130,7 +197,7 @@ pub fn bars(
             .map_err(|e| e.to_string())?;
         let k = series.len().max(1) as f64;
         for (s, (name, values)) in series.iter().enumerate() {
-            let color = SERIES[s % SERIES.len()];
+            let color = series_color(s);
             let rects = values
                 .iter()
                 .enumerate()

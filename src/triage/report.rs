@@ -31,13 +31,16 @@ fn percent(v: f64) -> String {
 pub(crate) fn group_table(out: &mut String, groups: &[GroupStats], total: usize) {
     let _ = writeln!(
         out,
-        "| group | cases | share | ADE | FDE | RMSE 1 s | 2 s | 3 s | 4 s | miss (minFDE > 2 m) | baseline FDE | worse than baseline | maneuver right |"
+        "| group | cases | share | ADE | FDE | RMSE 1 s | 2 s | 3 s | 4 s | miss (minFDE > 2 m) | brier-minFDE | inside 1σ / 2σ at 4 s | baseline FDE | worse than baseline | maneuver right |"
     );
-    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(
+        out,
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    );
     for g in groups {
         let _ = writeln!(
             out,
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} / {} | {} | {} | {} |",
             g.name,
             g.cases,
             percent(g.cases as f64 / total.max(1) as f64),
@@ -48,6 +51,9 @@ pub(crate) fn group_table(out: &mut String, groups: &[GroupStats], total: usize)
             cell(g.rmse_m[2]),
             cell(g.rmse_m[3]),
             percent(g.miss_rate),
+            cell(g.brier_min_fde_m),
+            percent(g.inside_1_sigma_4s),
+            percent(g.inside_2_sigma_4s),
             cell(g.baseline_fde_m),
             percent(g.worse_than_baseline),
             g.maneuver_accuracy.map_or("-".to_string(), percent)
@@ -174,6 +180,37 @@ fn write_plots(
                 .collect::<Vec<_>>(),
         )?,
     )?;
+    if let Some(coverage) = report
+        .figures
+        .iter()
+        .rev()
+        .find(|f| f.name == model)
+        .and_then(|f| f.coverage.as_ref())
+    {
+        let mut series: Vec<(String, Vec<f64>)> = coverage
+            .horizons
+            .iter()
+            .map(|h| {
+                (
+                    format!("{model} at {:.2} s", h.time_s),
+                    h.reliability.clone(),
+                )
+            })
+            .collect();
+        series.push((
+            format!("{model}, every step"),
+            coverage.reliability_all_steps.clone(),
+        ));
+        save(
+            "reliability",
+            "reliability of the predicted uncertainty",
+            plot::reliability(
+                "Truths inside the most probable mode's ellipses",
+                &coverage.levels,
+                &series,
+            )?,
+        )?;
+    }
     if cases.iter().any(|c| c.predicted_location.is_some()) {
         let confusion = |n: usize, pick: &dyn Fn(&CaseRecord) -> Option<(usize, usize)>| {
             let mut counts = vec![vec![0usize; n]; n];
@@ -233,6 +270,71 @@ fn write_plots(
     Ok(plots)
 }
 
+/// The calibration of the uncertainty: shares inside the 1- and 2-sigma ellipses per
+/// horizon and per maneuver group, against a Gaussian's.
+fn coverage_section(md: &mut String, model: &str, coverage: &crate::metrics::Coverage) {
+    let _ = writeln!(
+        md,
+        "## Calibration of the uncertainty
+
+Where the truth falls in {model}'s most probable mode: the share inside its 1-sigma and 2-sigma ellipses, against a calibrated Gaussian's {} and {} (the reliability plot below shows every level). Verdict: **{}** (mean deviation from the diagonal {:+.1} points, {:+.1} in the tail, mean absolute {:.1}).
+",
+        percent1(coverage.expected_inside_1_sigma),
+        percent1(coverage.expected_inside_2_sigma),
+        coverage.verdict.as_str(),
+        100.0 * coverage.mean_deviation,
+        100.0 * coverage.tail_deviation,
+        100.0 * coverage.calibration_error
+    );
+    let _ = write!(md, "| | ");
+    for h in &coverage.horizons {
+        let _ = write!(md, "{:.2} s | ", h.time_s);
+    }
+    let _ = writeln!(md);
+    let _ = writeln!(md, "|---|{}", "---|".repeat(coverage.horizons.len()));
+    let _ = write!(md, "| all |");
+    for h in &coverage.horizons {
+        let _ = write!(
+            md,
+            " {} / {} ({}) |",
+            percent1(h.inside_1_sigma),
+            percent1(h.inside_2_sigma),
+            h.samples
+        );
+    }
+    let _ = writeln!(md);
+    for g in coverage.by_acceleration.iter().chain(&coverage.by_location) {
+        if g.samples.iter().all(|&n| n == 0) {
+            continue;
+        }
+        let _ = write!(md, "| {} |", g.group);
+        for h in 0..g.samples.len() {
+            let _ = write!(
+                md,
+                " {} / {} ({}) |",
+                percent1(g.inside_1_sigma[h]),
+                percent1(g.inside_2_sigma[h]),
+                g.samples[h]
+            );
+        }
+        let _ = writeln!(md);
+    }
+    let _ = writeln!(
+        md,
+        "
+Cells: inside 1σ / inside 2σ (predictions whose truth reaches the horizon).
+"
+    );
+}
+
+fn percent1(v: f64) -> String {
+    if v.is_finite() {
+        format!("{:.1}%", 100.0 * v)
+    } else {
+        "-".to_string()
+    }
+}
+
 /// Writes `report.md` and its plots into `dir`; returns the files written.
 pub(crate) fn write(
     report: &TriageReport,
@@ -286,6 +388,14 @@ pub(crate) fn write(
         "## Figures over every prediction\n\nThe same figures as `roundview eval` on the same samples.\n\n```\n{}```\n",
         table(&report.figures)
     );
+    if let Some(coverage) = report
+        .figures
+        .iter()
+        .find(|f| f.name == model)
+        .and_then(|f| f.coverage.as_ref())
+    {
+        coverage_section(&mut md, model, coverage);
+    }
     let context = options.context_s;
     let _ = writeln!(
         md,

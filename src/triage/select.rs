@@ -232,6 +232,7 @@ pub(crate) mod tests {
         };
         CaseRecord {
             recording_id: 2,
+            location_id: 0,
             track_id,
             frame,
             time_s: f64::from(frame) / 25.0,
@@ -252,7 +253,10 @@ pub(crate) mod tests {
             speed_mps: 6.0,
             errors,
             nll: 1.0,
+            brier_min_fde_m: fde / 2.0 + 0.25,
+            radius_at: [0.5, 1.0, 1.5, 2.5],
             baseline_errors: errors,
+            cv_fde_m: fde,
         }
     }
 

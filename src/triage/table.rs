@@ -5,17 +5,22 @@ use std::path::Path;
 
 use polars::prelude::*;
 
+use super::group::DifficultyBins;
 use crate::config::AccelerationClass;
 use crate::metrics::{MISS_DISTANCE_M, SampleErrors};
 use crate::replay::CaseRecord;
 
 /// The table's columns and what each holds (README documents the same list).
-pub const COLUMNS: [(&str, &str); 41] = [
+pub const COLUMNS: [(&str, &str); 49] = [
     (
         "model",
         "the predictor's name (3D-A-W is the anchor model's mixture mean)",
     ),
     ("recording_id", "recording id"),
+    (
+        "location_id",
+        "the recording's location id (RounD: 0 Neuweiler, 1 Kackertstrasse, 2 Thiergarten)",
+    ),
     ("track_id", "the ego's track id"),
     ("frame", "frame t of the prediction"),
     ("time_s", "time of frame t in the recording, s"),
@@ -69,8 +74,22 @@ pub const COLUMNS: [(&str, &str); 41] = [
     ("min_ade_m", "minADE over the modes, m"),
     ("min_fde_m", "minFDE over the modes, m"),
     (
+        "brier_min_fde_m",
+        "brier-minFDE (Argoverse 2): FDE of the mode with the lowest FDE plus (1 - its probability)^2, m",
+    ),
+    (
         "nll",
         "mean negative log-likelihood of the truth under the mixture",
+    ),
+    (
+        "radius_1s",
+        "Mahalanobis radius of the truth in the most probable mode at the step nearest 1 s (inside its 1-sigma ellipse: at most 1)",
+    ),
+    ("radius_2s", "the same at the step nearest 2 s"),
+    ("radius_3s", "the same at the step nearest 3 s"),
+    (
+        "radius_4s",
+        "the same at 4 s (null when the truth ends earlier)",
     ),
     ("miss", "FDE above 2 m"),
     ("min_miss", "minFDE above 2 m"),
@@ -96,6 +115,14 @@ pub const COLUMNS: [(&str, &str); 41] = [
     (
         "worse_than_baseline",
         "the predictor's FDE above the baseline's",
+    ),
+    (
+        "cv_fde_m",
+        "the constant-velocity FDE, whatever the baseline: the case's difficulty, m",
+    ),
+    (
+        "difficulty",
+        "quantile bin of cv_fde_m among the cases in the table: 1 (easiest) .. 5 (hardest)",
     ),
 ];
 
@@ -126,6 +153,7 @@ fn acceleration_name(index: u8) -> String {
 /// The cases `indices` of `cases` as a frame with the columns of [`COLUMNS`].
 pub fn frame(model: &str, cases: &[CaseRecord], indices: &[usize]) -> PolarsResult<DataFrame> {
     let rows: Vec<&CaseRecord> = indices.iter().map(|&i| &cases[i]).collect();
+    let bins = DifficultyBins::of(cases, indices);
     let f64s = |f: &dyn Fn(&CaseRecord) -> f64| -> Vec<Option<f64>> {
         rows.iter().map(|c| finite(f(c))).collect()
     };
@@ -151,6 +179,7 @@ pub fn frame(model: &str, cases: &[CaseRecord], indices: &[usize]) -> PolarsResu
     let mut columns = vec![
         Column::new("model".into(), vec![model.to_string(); n]),
         Column::new("recording_id".into(), u32s(&|c| c.recording_id)),
+        Column::new("location_id".into(), u32s(&|c| c.location_id)),
         Column::new("track_id".into(), u32s(&|c| c.track_id)),
         Column::new("frame".into(), u32s(&|c| c.frame)),
         Column::new("time_s".into(), f64s(&|c| c.time_s)),
@@ -225,7 +254,16 @@ pub fn frame(model: &str, cases: &[CaseRecord], indices: &[usize]) -> PolarsResu
     columns.extend([
         Column::new("min_ade_m".into(), f64s(&|c| c.errors.min_ade_m)),
         Column::new("min_fde_m".into(), f64s(&|c| c.errors.min_fde_m)),
+        Column::new("brier_min_fde_m".into(), f64s(&|c| c.brier_min_fde_m)),
         Column::new("nll".into(), f64s(&|c| c.nll)),
+    ]);
+    for h in 0..4 {
+        columns.push(Column::new(
+            format!("radius_{}s", h + 1).into(),
+            f64s(&|c| c.radius_at[h]),
+        ));
+    }
+    columns.extend([
         Column::new("miss".into(), bools(&|c| c.errors.fde_m > MISS_DISTANCE_M)),
         Column::new(
             "min_miss".into(),
@@ -241,6 +279,13 @@ pub fn frame(model: &str, cases: &[CaseRecord], indices: &[usize]) -> PolarsResu
         Column::new(
             "worse_than_baseline".into(),
             bools(&|c| c.errors.fde_m > c.baseline_errors.fde_m),
+        ),
+        Column::new("cv_fde_m".into(), f64s(&|c| c.cv_fde_m)),
+        Column::new(
+            "difficulty".into(),
+            rows.iter()
+                .map(|c| bins.bin(c.cv_fde_m))
+                .collect::<Vec<_>>(),
         ),
     ]);
     DataFrame::new(n, columns)

@@ -6,16 +6,15 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use rerun::blueprint::{
-    BarChartView, Blueprint, BlueprintPanel, Horizontal, SelectionPanel, Spatial2DView,
-    StateTimelineView, TextDocumentView, Vertical, components::PanelState,
+    BarChartView, Blueprint, BlueprintPanel, SelectionPanel, StateTimelineView, TextDocumentView,
+    Vertical, components::PanelState,
 };
 
 use super::names::{maneuver_name, predicted_name};
 use super::{Input, TriageError, TriageOptions, io_error};
-use crate::model::Predictor;
 use crate::replay::{
-    CaseRecord, Context, Drawing, HISTORY_MARGIN_FRAMES, Measure, TrackLabels, log_road_users,
-    predict_window,
+    CaseRecord, Context, Drawing, HISTORY_MARGIN_FRAMES, Measure, ReplayModel, TrackLabels,
+    log_road_users, predict_window,
 };
 use crate::viz::{self, VizError};
 
@@ -39,8 +38,11 @@ pub fn review_start_s(rank: usize, context_s: f64) -> f64 {
 
 use crate::viz::rerun_error;
 
-fn send_blueprint(rec: &rerun::RecordingStream, live: bool) -> Result<(), VizError> {
-    let top = Spatial2DView::new("Worst cases").with_origin("/world");
+fn send_blueprint(
+    rec: &rerun::RecordingStream,
+    live: bool,
+    models: &[String],
+) -> Result<(), VizError> {
     let lane = StateTimelineView::new("Case on screen").with_origin("/triage");
     let list = TextDocumentView::new("Cases").with_origin(format!("/{CASE_LIST}"));
     let details = TextDocumentView::new("This case").with_origin(format!("/{CASE_DETAILS}"));
@@ -48,9 +50,15 @@ fn send_blueprint(rec: &rerun::RecordingStream, live: bool) -> Result<(), VizErr
         .with_origin(format!("/{}", viz::MANEUVERS));
     let side = Vertical::new([lane.into(), details.into(), maneuvers.into(), list.into()])
         .with_row_shares([0.16, 0.24, 0.18, 0.42]);
+    let root = viz::side_by_side(
+        viz::model_views("Worst cases", models),
+        side.into(),
+        0.34,
+        0.34,
+    );
     viz::activate(
         rec,
-        Blueprint::new(Horizontal::new([top.into(), side.into()]).with_column_shares([0.66, 0.34]))
+        Blueprint::new(root)
             .with_blueprint_panel(BlueprintPanel::from_state(PanelState::Collapsed))
             .with_selection_panel(SelectionPanel::from_state(PanelState::Collapsed))
             .with_time_panel(viz::time_panel("review", live)),
@@ -67,10 +75,11 @@ fn case_title(rank: usize, c: &CaseRecord) -> String {
     )
 }
 
-/// Writes the worst cases `worst` (indices into `cases`) into `path`.
+/// Writes the worst cases `worst` (indices into `cases`, the first model's) into `path`,
+/// each drawn with every one of `models`' predictions, side by side.
 pub(crate) fn write(
     inputs: &[Input],
-    predictor: &Predictor,
+    models: &[ReplayModel],
     cases: &[CaseRecord],
     worst: &[usize],
     options: &TriageOptions,
@@ -93,12 +102,16 @@ pub(crate) fn write(
         hash.write(&input.bag.recording_meta().recording_id.to_le_bytes());
         hash.write(&input.bag.recording_meta().location_id.to_le_bytes());
     }
-    hash.write(
-        &predictor
-            .fingerprint()
-            .map_err(crate::replay::ReplayError::from)?
-            .to_le_bytes(),
-    );
+    let predictor = models[0].predictor;
+    for model in models {
+        hash.write(
+            &model
+                .predictor
+                .fingerprint()
+                .map_err(crate::replay::ReplayError::from)?
+                .to_le_bytes(),
+        );
+    }
     for &i in worst {
         hash.write(
             format!(
@@ -108,11 +121,12 @@ pub(crate) fn write(
             .as_bytes(),
         );
     }
-    let recording_id = format!(
-        "triage-{}-{:016x}",
-        predictor.config.variant.name().to_lowercase(),
-        hash.0
-    );
+    let variants: Vec<String> = models
+        .iter()
+        .map(|m| m.predictor.config.variant.name().to_lowercase())
+        .collect();
+    let recording_id = format!("triage-{}-{:016x}", variants.join("+"), hash.0);
+    let names: Vec<String> = models.iter().map(|m| m.name.to_string()).collect();
     let background = first
         .bag
         .display_background_png()
@@ -127,9 +141,9 @@ pub(crate) fn write(
                 &recording_id,
                 options.live.as_ref(),
             )?;
-            send_blueprint(&rec, options.live.is_some())?;
+            send_blueprint(&rec, options.live.is_some(), &names)?;
             viz::log_site(&rec, &first.site, &background)?;
-            if let Some(anchors) = &predictor.anchors {
+            if let Some(anchors) = models.iter().find_map(|m| m.predictor.anchors.as_ref()) {
                 viz::log_anchor_legend(&rec, &first.site, anchors)?;
             }
             let mut list = format!(
@@ -173,8 +187,10 @@ pub(crate) fn write(
                         b + method.downsample as u32 * method.future_steps as u32,
                     ))
                     .map_err(crate::replay::ReplayError::from)?;
+                let predictors: Vec<&crate::model::Predictor> =
+                    models.iter().map(|m| m.predictor).collect();
                 let p = predict_window(
-                    predictor,
+                    &predictors,
                     track_labels,
                     &input.site,
                     &recording,
@@ -212,17 +228,25 @@ pub(crate) fn write(
                     .map_err(rerun_error)?;
                 // The case's prediction and truth stay drawn over its whole span: the road
                 // users move through them, and the ring marks where the ego is at t.
-                let mut drawing = Drawing::default();
-                let mut measure = Measure::new(predictor, options.baseline);
                 let ctx = Context {
                     recording: &recording,
                     labels: track_labels,
                     site: &input.site,
                 };
-                for (&s, &(batch, bi)) in p.kept.iter().zip(&p.at) {
-                    let prediction = &p.batches[batch];
-                    let measured = measure.add(&ctx, &p.set, s, prediction, bi);
-                    drawing.add(predictor, &p.set, s, prediction, bi, &measured, 3);
+                for (m, model) in models.iter().enumerate() {
+                    // Drawn once at t, it stays over the case's span: its own entity, not
+                    // cleared with the ego's when the ego leaves.
+                    let mut drawing =
+                        Drawing::new(model.name, crate::replay::mean_pen(m, models.len()));
+                    let mut measure = Measure::new(model.predictor, options.baseline);
+                    for (&s, &(batch, bi)) in p.kept.iter().zip(&p.at) {
+                        let prediction = &p.batches[m][batch];
+                        let measured = measure.add(&ctx, &p.set, s, prediction, bi);
+                        drawing.add(model.predictor, &p.set, s, prediction, bi, &measured, 3);
+                    }
+                    drawing.log(&rec, crate::replay::model_color(m))?;
+                }
+                for &s in &p.kept {
                     let pose = p.set.meta[s].pose;
                     let ring: Vec<[f64; 2]> = (0..=32)
                         .map(|q| {
@@ -239,7 +263,6 @@ pub(crate) fn write(
                         Some(vec![format!("#{}", rank + 1)]),
                     )?;
                 }
-                drawing.log(&rec)?;
                 rec.log(CASE_PHASE, &rerun::StateChange::single("before t"))
                     .map_err(rerun_error)?;
                 let by_frame = recording.rows_by_frame();
@@ -261,15 +284,12 @@ pub(crate) fn write(
                             on_screen.push(id);
                         }
                     }
-                    // The ego's prediction stays drawn over the span even when it leaves.
-                    if gone.contains(&case.track_id) {
-                        drawing.log(&rec)?;
-                    }
                 }
-                // Clear the case before the next one starts: its marker and each road user
-                // it drew (with its prediction below it).
+                // Clear the case before the next one starts: its marker, its predictions and
+                // each road user it drew.
                 rec.set_duration_secs("review", at(b) + GAP_S / 2.0);
                 viz::clear(&rec, &entity)?;
+                viz::clear(&rec, viz::PREDICTIONS)?;
                 for id in on_screen {
                     viz::clear(&rec, &viz::agent_entity(id))?;
                 }

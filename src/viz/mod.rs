@@ -13,7 +13,7 @@ use rerun::{
     AnnotationContext, EncodedImage, LineStrips2D, RecordingStream, Scalars, TextDocument,
     Transform3D,
     blueprint::{
-        BarChartView, Blueprint, BlueprintPanel, Horizontal, SelectionPanel, Spatial2DView,
+        BarChartView, Blueprint, BlueprintPanel, Horizontal, SelectionPanel, Spatial2DView, Tabs,
         TextDocumentView, TimePanel, TimeSeriesView, Vertical, components::PanelState,
     },
 };
@@ -28,7 +28,10 @@ pub const ZONES: &str = "world/zones";
 /// Root of the road users: one entity per track, `world/agents/<track_id>` (its box and its
 /// history), with its prediction below it, so that selecting a vehicle follows it.
 pub const AGENTS: &str = "world/agents";
-/// Root of the worst cases' entities (one per case, at its time).
+/// Root of the predictions: one tree per model, `world/predictions/<model>/<track_id>`, so
+/// that each model's top view shows its own.
+pub const PREDICTIONS: &str = "world/predictions";
+/// Root of the worst cases' entities (`world/worst/<model>/<rank>`, at its time).
 pub const WORST: &str = "world/worst";
 /// Entity of the anchors' legend (static, in a corner of the top view).
 pub const ANCHOR_LEGEND: &str = "world/legend/anchors";
@@ -38,6 +41,10 @@ pub const METRICS: &str = "metrics";
 pub const MANEUVERS: &str = "maneuvers";
 /// Entity of the report.
 pub const REPORT: &str = "report";
+/// Root of the coverage series (shares of truths inside the 1- and 2-sigma ellipses).
+pub const COVERAGE: &str = "coverage";
+/// Root of the reliability diagram (static, drawn when the replay ends).
+pub const RELIABILITY: &str = "reliability";
 
 /// A viewer to stream a recording to while it is written, besides the file.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -318,9 +325,19 @@ pub fn agent_entity(track_id: u32) -> String {
     format!("{AGENTS}/{track_id}")
 }
 
-/// The entity below which a road user's prediction is drawn.
-pub fn prediction_entity(track_id: u32) -> String {
-    format!("{AGENTS}/{track_id}/prediction")
+/// The entity of a road user's prediction by `model`.
+pub fn prediction_entity(model: &str, track_id: u32) -> String {
+    format!("{PREDICTIONS}/{}/{track_id}", entity_part(model))
+}
+
+/// The entity of `model`'s worst case of rank `rank` (1-based).
+pub fn worst_entity(model: &str, rank: usize) -> String {
+    format!("{WORST}/{}/{rank}", entity_part(model))
+}
+
+/// The entity of `model`'s maneuver probabilities.
+pub fn maneuvers_entity(model: &str) -> String {
+    format!("{MANEUVERS}/{}", entity_part(model))
 }
 
 /// Clears `entity` and everything below it at the current time.
@@ -448,11 +465,122 @@ pub fn log_scalar(rec: &RecordingStream, entity: &str, value: f64) -> Result<(),
         .map_err(rerun_error)
 }
 
-/// Logs the maneuver probabilities (24, k = acceleration * 8 + location) of the focused
-/// vehicle.
-pub fn log_maneuvers(rec: &RecordingStream, probabilities: &[f32]) -> Result<(), VizError> {
-    rec.log(MANEUVERS, &rerun::BarChart::new(probabilities.to_vec()))
+/// Logs `model`'s maneuver probabilities (24, k = acceleration * 8 + location) of the
+/// focused vehicle, in the model's colour.
+pub fn log_maneuvers(
+    rec: &RecordingStream,
+    model: &str,
+    rgb: Rgb,
+    probabilities: &[f32],
+) -> Result<(), VizError> {
+    rec.log(
+        maneuvers_entity(model),
+        &rerun::BarChart::new(probabilities.to_vec()).with_color(rgba(rgb, 255)),
+    )
+    .map_err(rerun_error)
+}
+
+/// One top view per model, titled `title` (with the model's name beside other models).
+pub fn model_views(title: &str, models: &[String]) -> Vec<rerun::blueprint::ContainerLike> {
+    models
+        .iter()
+        .map(|model| {
+            let title = match models.len() {
+                1 => title.to_string(),
+                _ => format!("{title}: {model}"),
+            };
+            model_view(&title, model, models).into()
+        })
+        .collect()
+}
+
+/// `views` side by side, sharing what `side` leaves, and `side` on the right: a share of
+/// `alone` beside one view, `beside_several` beside more.
+pub fn side_by_side(
+    views: Vec<rerun::blueprint::ContainerLike>,
+    side: rerun::blueprint::ContainerLike,
+    alone: f32,
+    beside_several: f32,
+) -> Horizontal {
+    let side_share = if views.len() > 1 {
+        beside_several
+    } else {
+        alone
+    };
+    let mut shares = vec![(1.0 - side_share) / views.len().max(1) as f32; views.len()];
+    shares.push(side_share);
+    let mut columns = views;
+    columns.push(side);
+    Horizontal::new(columns).with_column_shares(shares)
+}
+
+/// The top view of `model` among `models`: the world with that model's predictions and
+/// worst cases only (every view when there is one model).
+pub fn model_view(title: &str, model: &str, models: &[String]) -> Spatial2DView {
+    let mut contents = vec!["+ /world/**".to_string()];
+    if models.len() > 1 {
+        for root in [PREDICTIONS, WORST] {
+            contents.push(format!("- /{root}/**"));
+            contents.push(format!("+ /{root}/{}/**", entity_part(model)));
+        }
+    }
+    Spatial2DView::new(title)
+        .with_origin("/world")
+        .with_contents(contents)
+}
+
+/// Logs the reliability diagram (static) as bars over the expected coverage levels: the
+/// level itself (grey, what calibrated uncertainty gives) and each named series' observed
+/// share of truths at or below it, side by side.
+pub fn log_reliability(
+    rec: &RecordingStream,
+    levels: &[f64],
+    series: &[(String, Vec<f64>)],
+) -> Result<(), VizError> {
+    let width = 0.1 / (series.len() + 1) as f64;
+    let bars = |entity: String, k: usize, values: Vec<f64>, rgb: Rgb| {
+        let abscissa: Vec<f64> = levels
+            .iter()
+            .map(|l| l - 0.05 + width * (k as f64 + 0.5))
+            .collect();
+        rec.log_static(
+            entity,
+            &rerun::BarChart::new(values)
+                .with_abscissa(abscissa)
+                .with_widths([width as f32])
+                .with_color(rgba(rgb, 255)),
+        )
         .map_err(rerun_error)
+    };
+    bars(
+        format!("{RELIABILITY}/expected"),
+        0,
+        levels.to_vec(),
+        [150, 150, 150],
+    )?;
+    for (k, (name, observed)) in series.iter().enumerate() {
+        let rgb = crate::style::SERIES_COLORS[k % crate::style::SERIES_COLORS.len()];
+        bars(
+            format!("{RELIABILITY}/{}", entity_part(name)),
+            k + 1,
+            observed
+                .iter()
+                .map(|v| if v.is_finite() { *v } else { 0.0 })
+                .collect(),
+            rgb,
+        )?;
+    }
+    Ok(())
+}
+
+/// A name as one part of an entity path (spaces and slashes become underscores).
+pub fn entity_part(name: &str) -> String {
+    name.chars()
+        .map(|c| match c {
+            c if c.is_ascii_alphanumeric() || c == '-' || c == '.' => c,
+            _ => '_',
+        })
+        .collect()
 }
 
 /// Logs a markdown document (static).
@@ -461,17 +589,30 @@ pub fn log_report(rec: &RecordingStream, entity: &str, markdown: &str) -> Result
         .map_err(rerun_error)
 }
 
-/// Sends the layout: the top view large, the RMSE plots and the maneuver probabilities beside
-/// it, the report below them.
-pub fn send_blueprint(rec: &RecordingStream, live: bool) -> Result<(), VizError> {
-    let top = Spatial2DView::new("Roundabout").with_origin("/world");
+/// Sends the layout: one top view per model, side by side on the same time cursor; beside
+/// them the RMSE plots of every model (a tab: the coverage of the ellipses), the maneuver
+/// probabilities with the reliability diagram, and the report.
+pub fn send_blueprint(
+    rec: &RecordingStream,
+    live: bool,
+    models: &[String],
+) -> Result<(), VizError> {
     let rmse = TimeSeriesView::new("RMSE per horizon (m)").with_origin(format!("/{METRICS}"));
+    let coverage = TimeSeriesView::new("Inside 1σ / 2σ").with_origin(format!("/{COVERAGE}"));
     let maneuvers = BarChartView::new("Maneuver probabilities (k = acc * 8 + location)")
         .with_origin(format!("/{MANEUVERS}"));
+    let reliability = BarChartView::new("Reliability: expected (grey) and observed coverage")
+        .with_origin(format!("/{RELIABILITY}"));
     let report = TextDocumentView::new("Report").with_origin(format!("/{REPORT}"));
-    let side = Vertical::new([rmse.into(), maneuvers.into(), report.into()])
-        .with_row_shares([0.4, 0.25, 0.35]);
-    let root = Horizontal::new([top.into(), side.into()]).with_column_shares([0.68, 0.32]);
+    let side = Vertical::new([
+        Tabs::new([rmse.into(), coverage.into()]).into(),
+        Horizontal::new([maneuvers.into(), reliability.into()])
+            .with_column_shares([0.55, 0.45])
+            .into(),
+        report.into(),
+    ])
+    .with_row_shares([0.4, 0.28, 0.32]);
+    let root = side_by_side(model_views("Roundabout", models), side.into(), 0.32, 0.26);
     activate(
         rec,
         Blueprint::new(root)

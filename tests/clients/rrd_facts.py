@@ -1,12 +1,12 @@
 """What a viewer shows of a roundview Rerun recording, read with rerun-sdk's RrdReader: the
 store's application and recording ids, whether the zones' labels are shown explicitly, and,
-for road user TRACK, on the frame timeline the frames that draw its prediction
-(`/world/agents/TRACK/prediction`) and those that clear it (a Clear on that entity or on the
-road user's own). Prints JSON.
+for road user TRACK, on the frame timeline the frames that draw its prediction by MODEL
+(`/world/predictions/MODEL/TRACK`, MODEL `3d-a` unless given) and those that clear it (a
+Clear on that entity). Prints JSON.
 
 TRACK `all` takes every road user's prediction and clears.
 
-usage: python rrd_facts.py FILE.rrd [TRACK]
+usage: python rrd_facts.py FILE.rrd [TRACK [MODEL]]
 """
 import json
 import sys
@@ -15,8 +15,9 @@ from rerun.experimental import RrdReader
 
 reader = RrdReader(sys.argv[1])
 track = sys.argv[2] if len(sys.argv) > 2 else None
-agent = f"/world/agents/{track}"
-prediction = f"{agent}/prediction"
+model = sys.argv[3] if len(sys.argv) > 3 else "3d-a"
+predictions = f"/world/predictions/{model}/"
+prediction = f"{predictions}{track}"
 stores = [
     {"application_id": s.application_id, "recording_id": s.recording_id}
     for s in reader.recordings()
@@ -31,7 +32,7 @@ for chunk in reader.stream():
     frames = batch.column(names.index("frame")).to_pylist() if "frame" in names else []
     if path == "/world/zones" and "LineStrips2D:show_labels" in names:
         zone_labels_shown = batch.column(names.index("LineStrips2D:show_labels")).to_pylist()[0][0]
-    elif track == "all" and path.startswith("/world/agents/") and path.endswith("/prediction"):
+    elif track == "all" and path.startswith(predictions):
         if "LineStrips2D:strips" in names:
             mean_frames += frames
         if "Clear:is_recursive" in names:
@@ -39,7 +40,7 @@ for chunk in reader.stream():
     elif track is not None and path == prediction and "LineStrips2D:strips" in names:
         strips = batch.column(names.index("LineStrips2D:strips")).to_pylist()
         mean_frames += [f for f, s in zip(frames, strips) if s]
-    elif track is not None and path in (agent, prediction) and "Clear:is_recursive" in names:
+    elif track is not None and path == prediction and "Clear:is_recursive" in names:
         clear_frames += frames
 print(json.dumps({
     "stores": stores,

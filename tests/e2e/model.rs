@@ -121,6 +121,49 @@ fn anchors_train_and_eval_run_end_to_end() {
     assert_eq!(rows.as_array().unwrap().len(), 5);
     assert_eq!(rows[2]["name"], "3D-A-T");
     assert!(rows[1]["rmse_m"][3].as_f64().unwrap() > 0.0);
+    // The calibration of the uncertainty: the shares inside the 1- and 2-sigma ellipses at
+    // the four horizons and a reliability curve of ten levels, for the rows with a mixture;
+    // brier-minFDE beside minFDE.
+    let coverage = &rows[1]["coverage"];
+    assert_eq!(
+        coverage["horizons"].as_array().unwrap().len(),
+        4,
+        "{coverage}"
+    );
+    assert_eq!(coverage["levels"].as_array().unwrap().len(), 10);
+    for h in coverage["horizons"].as_array().unwrap() {
+        let share = |key: &str| h[key].as_f64().unwrap();
+        // A model this briefly trained may be far from calibrated: only the order holds.
+        let (one, two) = (share("inside_1_sigma"), share("inside_2_sigma"));
+        assert!((0.0..=two).contains(&one) && two <= 1.0, "{h}");
+        assert!(h["samples"].as_u64().unwrap() > 0);
+        let reliability: Vec<f64> = h["reliability"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        assert_eq!(reliability.len(), 10);
+        assert!(reliability.windows(2).all(|w| w[0] <= w[1]), "{h}");
+    }
+    assert!((coverage["expected_inside_2_sigma"].as_f64().unwrap() - 0.8647).abs() < 1e-3);
+    assert!(
+        ["calibrated", "overconfident", "underconfident"]
+            .contains(&coverage["verdict"].as_str().unwrap())
+    );
+    let (brier, min_fde) = (
+        rows[1]["brier_min_fde_m"].as_f64().unwrap(),
+        rows[1]["min_fde_m"].as_f64().unwrap(),
+    );
+    // The mode of the lowest FDE ends no nearer than the nearest of the modes and the mean.
+    assert!(brier >= min_fde - 1e-9, "{brier} {min_fde}");
+    for physics in [3, 4] {
+        assert!(rows[physics]["coverage"].is_null() && rows[physics]["brier_min_fde_m"].is_null());
+    }
+    assert!(
+        stdout.contains("inside the most probable mode's 1- and 2-sigma ellipses"),
+        "{stdout}"
+    );
 
     // --heads: the mixture mean with each head replaced by the truth, after 3D-A-T.
     let stdout = eval(&["--heads"]);

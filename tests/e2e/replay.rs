@@ -71,18 +71,7 @@ fn replay_writes_a_recording_and_its_figures() {
     assert_eq!(names, ["3D-A-P", "3D-A-W", "CV"]);
 
     let Some(python) = python() else { return };
-    let rerun = python.parent().unwrap().join("rerun");
-    let verify = Command::new(&rerun)
-        .args(["rrd", "verify"])
-        .arg(&rrd)
-        .output()
-        .unwrap();
-    let report = String::from_utf8_lossy(&verify.stdout).to_string()
-        + &String::from_utf8_lossy(&verify.stderr);
-    assert!(
-        verify.status.success() && report.contains("verified without error"),
-        "{report}"
-    );
+    rrd_verify(&python, &rrd);
     let seen = client_json(&python, "rrd_read.py", &[rrd.as_os_str()]);
     for (k, figure) in figures["figures"]
         .as_array()
@@ -109,14 +98,14 @@ fn replay_writes_a_recording_and_its_figures() {
         "/world/background",
         "/world/zones",
         "/report",
-        "/maneuvers",
+        "/maneuvers/model",
         "/world/legend/anchors",
-        "/world/worst/1",
+        "/world/worst/model/1",
     ] {
         assert!(entities[entity].as_u64().unwrap_or(0) > 0, "no {entity}");
     }
-    // One entity per road user, its prediction below it: a row per frame it is on screen
-    // in 500..=1250, and a clear the frame after its track ends there.
+    // One entity per road user: a row per frame it is on screen in 500..=1250, and a clear
+    // the frame after its track ends there; its predictions in the model's tree.
     let recording = roundview::round::read_recording(
         &roundview::round::DatasetFolder::open(short_dataset())
             .unwrap()
@@ -132,20 +121,22 @@ fn replay_writes_a_recording_and_its_figures() {
         .iter()
         .filter(|t| (500..1250).contains(&t.final_frame))
         .count() as u64;
-    let is_agent = |path: &str, suffix: &str| {
+    let is_agent = |path: &str| {
         path.strip_prefix("/world/agents/")
-            .and_then(|rest| rest.strip_suffix(suffix))
             .is_some_and(|id| !id.is_empty() && id.bytes().all(|b| b.is_ascii_digit()))
     };
     let agent_rows: u64 = entities
         .iter()
-        .filter(|(path, _)| is_agent(path, ""))
+        .filter(|(path, _)| is_agent(path))
         .map(|(_, rows)| rows.as_u64().unwrap())
         .sum();
     assert_eq!(agent_rows, shown + ended, "rows of /world/agents/<id>");
     let predicted = entities
         .keys()
-        .filter(|path| is_agent(path, "/prediction"))
+        .filter(|path| {
+            path.strip_prefix("/world/predictions/model/")
+                .is_some_and(|id| !id.is_empty() && id.bytes().all(|b| b.is_ascii_digit()))
+        })
         .count();
     assert!(predicted > 10, "{predicted} egos with a prediction entity");
 }
@@ -267,7 +258,24 @@ fn the_demo_replays_the_embedded_recording_through_the_shipped_model() {
     assert!(model["rmse_m"][3].as_f64().unwrap() < baseline["rmse_m"][3].as_f64().unwrap());
 }
 
-/// What rerun-sdk's RrdReader finds in a recording (tests/clients/rrd_facts.py).
+/// `rerun rrd verify` of rerun-sdk accepts `rrd`.
+fn rrd_verify(python: &Path, rrd: &Path) {
+    let rerun = python.parent().unwrap().join("rerun");
+    let verify = Command::new(&rerun)
+        .args(["rrd", "verify"])
+        .arg(rrd)
+        .output()
+        .unwrap();
+    let report = String::from_utf8_lossy(&verify.stdout).to_string()
+        + &String::from_utf8_lossy(&verify.stderr);
+    assert!(
+        verify.status.success() && report.contains("verified without error"),
+        "{report}"
+    );
+}
+
+/// What rerun-sdk's RrdReader finds in a recording (tests/clients/rrd_facts.py), with
+/// TRACK's predictions by the fixture model (its directory is `model`).
 fn rrd_facts(python: &Path, rrd: &Path, track: Option<&str>) -> Value {
     try_rrd_facts(python, rrd, track).unwrap_or_else(|e| panic!("{e}"))
 }
@@ -278,6 +286,7 @@ fn try_rrd_facts(python: &Path, rrd: &Path, track: Option<&str>) -> Result<Value
         .arg(script("rrd_facts.py"))
         .arg(rrd)
         .args(track)
+        .args(track.map(|_| "model"))
         .output()
         .map_err(|e| e.to_string())?;
     if !output.status.success() {
@@ -641,4 +650,141 @@ fn the_shipped_foxglove_layout_shows_what_the_files_hold() {
             );
         }
     }
+}
+
+/// A copy of the shipped 2D model in `dir/name` with `edit` applied to its config.json.
+fn edited_model(dir: &Path, name: &str, edit: &dyn Fn(&mut Value)) -> PathBuf {
+    let shipped = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets/models/2d");
+    let out = dir.join(name);
+    std::fs::create_dir_all(&out).unwrap();
+    for file in ["config.json", "model.safetensors"] {
+        std::fs::copy(shipped.join(file), out.join(file)).unwrap();
+    }
+    let path = out.join("config.json");
+    let mut config: Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    edit(&mut config);
+    std::fs::write(&path, serde_json::to_string_pretty(&config).unwrap()).unwrap();
+    out
+}
+
+#[test]
+fn two_models_replay_into_one_recording_side_by_side() {
+    let dir = tempfile::tempdir().unwrap();
+    let rrd = dir.path().join("two.rrd");
+    let second = edited_model(dir.path(), "2d", &|_| {});
+    let stdout = replay(
+        &rrd,
+        &[
+            "--model",
+            second.to_str().unwrap(),
+            "--from-s",
+            "20",
+            "--to-s",
+            "40",
+        ],
+    );
+    let figures: Value =
+        serde_json::from_str(&std::fs::read_to_string(rrd.with_extension("json")).unwrap())
+            .unwrap();
+    let names: Vec<&str> = figures["figures"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| f["name"].as_str().unwrap())
+        .collect();
+    // Each model's rows, named by its directory, then the baseline once.
+    assert_eq!(
+        names,
+        ["model 3D-A-P", "model 3D-A-W", "2d 2D", "CV"],
+        "{stdout}"
+    );
+    assert_eq!(figures["models"][1]["name"], "2d");
+    let Some(python) = python() else { return };
+    rrd_verify(&python, &rrd);
+    let seen = client_json(&python, "rrd_read.py", &[rrd.as_os_str()]);
+    let entities = seen["entities"].as_object().unwrap();
+    for model in ["model", "2d"] {
+        let tree = format!("/world/predictions/{model}/");
+        let egos = entities.keys().filter(|p| p.starts_with(&tree)).count();
+        assert!(egos > 10, "{egos} egos in {tree}");
+        assert!(entities.contains_key(&format!("/maneuvers/{model}")) || model == "2d");
+    }
+    // Both models' running RMSE series, equal to their figures.
+    for (name, key) in [("model 3D-A-W", "model_3D-A-W"), ("2d 2D", "2d_2D")] {
+        let figure = figures["figures"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|f| f["name"] == name)
+            .unwrap();
+        let series = format!("/metrics/rmse/{key}/running/4s");
+        let got = seen["last"][&series].as_f64().unwrap_or(f64::NAN);
+        assert!(
+            (got - figure["rmse_m"][3].as_f64().unwrap()).abs() < 1e-9,
+            "{series}: {got}"
+        );
+    }
+    // Every model's predictions match its own replay alone.
+    let alone = dir.path().join("alone.rrd");
+    run_ok(&[
+        "replay",
+        fixtures().1.to_str().unwrap(),
+        "--model",
+        second.to_str().unwrap(),
+        "--from-s",
+        "20",
+        "--to-s",
+        "40",
+        "-o",
+        alone.to_str().unwrap(),
+    ]);
+    let alone: Value =
+        serde_json::from_str(&std::fs::read_to_string(alone.with_extension("json")).unwrap())
+            .unwrap();
+    assert_eq!(
+        alone["figures"][0]["rmse_m"],
+        figures["figures"][2]["rmse_m"]
+    );
+}
+
+#[test]
+fn models_that_cannot_be_replayed_together_are_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let rrd = dir.path().join("x.rrd");
+    let elsewhere = edited_model(dir.path(), "kackert", &|c| c["location_id"] = 1.into());
+    let stderr = run_err(&replay_args(
+        &rrd,
+        &["--model", elsewhere.to_str().unwrap()],
+    ));
+    assert!(
+        stderr.contains(elsewhere.to_str().unwrap()) && stderr.contains("Kackertstrasse"),
+        "{stderr}"
+    );
+    let other = edited_model(dir.path(), "history", &|c| {
+        c["method"]["history_steps"] = 10.into()
+    });
+    let stderr = run_err(&replay_args(&rrd, &["--model", other.to_str().unwrap()]));
+    assert!(
+        stderr.contains(other.to_str().unwrap()) && stderr.contains("history_steps: 13 against 10"),
+        "{stderr}"
+    );
+    let same = fixtures().0.to_str().unwrap();
+    let stderr = run_err(&replay_args(
+        &dir.path().join("x.mcap"),
+        &[
+            "--model",
+            &edited_model(dir.path(), "2d", &|_| {}).to_string_lossy(),
+        ],
+    ));
+    assert!(
+        stderr.contains("the review MCAP holds one model"),
+        "{stderr}"
+    );
+    let five: Vec<&str> = (0..4).flat_map(|_| ["--model", same]).collect();
+    let stderr = run_err(&replay_args(&rrd, &five));
+    assert!(stderr.contains("at most 4"), "{stderr}");
+    assert!(std::fs::read_dir(dir.path()).unwrap().all(|e| {
+        let name = e.unwrap().file_name();
+        !name.to_string_lossy().ends_with(".rrd") && !name.to_string_lossy().ends_with(".mcap")
+    }));
 }

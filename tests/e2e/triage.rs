@@ -132,6 +132,7 @@ fn the_car_that_backs_up_in_the_ring_ranks_first() {
         "plots/error_by_maneuver.svg",
         "plots/confusion_location.svg",
         "plots/confusion_acceleration.svg",
+        "plots/reliability.svg",
     ] {
         let path = out.path().join(file);
         assert!(
@@ -146,6 +147,13 @@ fn the_car_that_backs_up_in_the_ring_ranks_first() {
             );
         }
     }
+    // The calibration section: every horizon's shares against a Gaussian's, per group.
+    let calibration = md
+        .split("## Calibration of the uncertainty")
+        .nth(1)
+        .expect("a calibration section");
+    assert!(calibration.contains("39.3%") && calibration.contains("86.5%"));
+    assert!(calibration.contains("| all |") && calibration.contains("| slowing down |"));
 }
 
 #[test]
@@ -180,7 +188,7 @@ fn every_grouping_adds_up_to_the_selected_cases() {
         assert_eq!(total, predictions, "{}", section.lines().next().unwrap());
         sections += 1;
     }
-    assert_eq!(sections, 8);
+    assert_eq!(sections, 10);
 }
 
 #[test]
@@ -248,7 +256,8 @@ fn the_figures_agree_with_eval_on_the_same_recording() {
     ]);
     let names = ["3D-A-P", "3D-A-W", "CV"];
     let ours = figure_lines(stdout, &names);
-    assert_eq!(ours.len(), 9, "{stdout}");
+    // Three tables of three rows, and the coverage of the two rows with uncertainty.
+    assert_eq!(ours.len(), 11, "{stdout}");
     assert_eq!(
         ours,
         figure_lines(&eval, &names),
