@@ -61,7 +61,7 @@ fn main() {
     let options = ReplayOptions::default();
     let out = |name: &str| ReplayOutputs {
         rrd: Some(dir.path().join(name)),
-        mcap: None,
+        ..ReplayOutputs::default()
     };
     let mut quiet = |_: u64, _: u64| {};
     // Alternated twice so that the machine's drift hits every part alike; the best of each.

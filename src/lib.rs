@@ -22,6 +22,7 @@ pub mod style;
 pub mod summary;
 pub mod synth;
 pub mod triage;
+pub mod video;
 pub mod viz;
 
 /// mimalloc keeps freed memory for reuse: the predictor allocates and frees tensors of a few

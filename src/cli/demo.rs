@@ -60,6 +60,7 @@ pub fn run(args: DemoArgs, progress: bool) -> anyhow::Result<()> {
         &crate::replay::ReplayOutputs {
             rrd: Some(args.out.join("demo.rrd")),
             mcap: Some(args.out.join("review.mcap")),
+            ..crate::replay::ReplayOutputs::default()
         },
         progress,
     )?;

@@ -31,6 +31,15 @@ pub struct ReplayArgs {
     /// (`--mcap=FILE`), or without one beside the .rrd (XX.mcap in a folder).
     #[arg(long, num_args = 0..=1, require_equals = true, value_name = "FILE")]
     pub mcap: Option<Option<PathBuf>>,
+    /// Also write a video of the top view (H.264 MP4, 1280x720, every frame of the range,
+    /// several models side by side): to FILE (`--video=FILE`), or beside the .rrd. `-o
+    /// x.mp4` writes the video alone.
+    #[arg(long, num_args = 0..=1, require_equals = true, value_name = "FILE")]
+    pub video: Option<Option<PathBuf>>,
+    /// The video follows this road user (centred on it, 70 m wide) instead of showing the
+    /// whole site.
+    #[arg(long, value_name = "TRACK")]
+    pub follow: Option<u32>,
     /// First frame.
     #[arg(long)]
     pub from_frame: Option<u32>,
@@ -129,27 +138,14 @@ pub fn load_models(dirs: &[PathBuf]) -> anyhow::Result<(Vec<PathBuf>, Vec<Predic
                 .with_context(|| format!("failed to load the model {}", dir.display()))
         })
         .collect::<anyhow::Result<Vec<_>>>()?;
-    let first = &predictors[0].config;
-    for (dir, predictor) in dirs.iter().zip(&predictors).skip(1) {
-        let config = &predictor.config;
-        if config.location_id != first.location_id {
-            anyhow::bail!(
-                "the model {} is for {}, but {} is for {}: replay models of one location together",
-                dir.display(),
-                crate::round::location_label(config.location_id),
-                dirs[0].display(),
-                crate::round::location_label(first.location_id)
-            );
-        }
-        if config.method != first.method {
-            anyhow::bail!(
-                "the model {} makes its samples with other conventions than {} ({}): replay models of one method together",
-                dir.display(),
-                dirs[0].display(),
-                crate::config::differences(&first.method, &config.method).join(", ")
-            );
-        }
-    }
+    // The checks of the replay itself, naming each model by its directory.
+    let shown: Vec<String> = dirs.iter().map(|d| d.display().to_string()).collect();
+    let named: Vec<ReplayModel> = shown
+        .iter()
+        .zip(&predictors)
+        .map(|(name, predictor)| ReplayModel { name, predictor })
+        .collect();
+    crate::replay::check_models(&named)?;
     Ok((dirs, predictors))
 }
 
@@ -166,6 +162,12 @@ pub fn run(args: ReplayArgs, progress: bool) -> anyhow::Result<()> {
     let paths = super::triage::mcap_files(&args.inputs)?;
     let target = output_target(&args.output)?;
     let several = paths.len() > 1 || target == Target::Folder;
+    if several && matches!(args.video, Some(Some(_))) {
+        anyhow::bail!(
+            "--video=FILE names one file, but {} recordings are replayed into a folder: pass --video without a file to write XX.mp4 beside each XX.rrd",
+            paths.len()
+        );
+    }
     if several && matches!(args.mcap, Some(Some(_))) {
         anyhow::bail!(
             "--mcap=FILE names one file, but {} recordings are replayed into a folder: pass --mcap without a file to write XX.mcap beside each XX.rrd",
@@ -211,7 +213,9 @@ pub fn run(args: ReplayArgs, progress: bool) -> anyhow::Result<()> {
                     .join(format!("{:02}.rrd", bag.recording_meta().recording_id));
                 ReplayOutputs {
                     mcap: args.mcap.as_ref().map(|_| rrd.with_extension("mcap")),
+                    video: args.video.as_ref().map(|_| rrd.with_extension("mp4")),
                     rrd: Some(rrd),
+                    gif: None,
                 }
             }
             Target::Rrd => ReplayOutputs {
@@ -219,11 +223,20 @@ pub fn run(args: ReplayArgs, progress: bool) -> anyhow::Result<()> {
                     file.clone()
                         .unwrap_or_else(|| args.output.with_extension("mcap"))
                 }),
+                video: args.video.as_ref().map(|file| {
+                    file.clone()
+                        .unwrap_or_else(|| args.output.with_extension("mp4"))
+                }),
                 rrd: Some(args.output.clone()),
+                gif: None,
             },
             Target::Mcap => ReplayOutputs {
-                rrd: None,
                 mcap: Some(args.output.clone()),
+                ..ReplayOutputs::default()
+            },
+            Target::Mp4 => ReplayOutputs {
+                video: Some(args.output.clone()),
+                ..ReplayOutputs::default()
             },
         };
         replay_one(&args, bag, &models, &outputs, progress)?;
@@ -238,6 +251,8 @@ enum Target {
     Rrd,
     /// A review MCAP.
     Mcap,
+    /// A video.
+    Mp4,
     /// A folder of them (one per recording).
     Folder,
 }
@@ -252,8 +267,9 @@ fn output_target(path: &Path) -> anyhow::Result<Target> {
         None => Ok(Target::Folder),
         Some(e) if e == "rrd" => Ok(Target::Rrd),
         Some(e) if e == "mcap" => Ok(Target::Mcap),
+        Some(e) if e == "mp4" => Ok(Target::Mp4),
         Some(e) => anyhow::bail!(
-            "-o {}: unknown output extension .{e}: expected .rrd (a Rerun recording), .mcap (a review MCAP for Foxglove) or a folder",
+            "-o {}: unknown output extension .{e}: expected .rrd (a Rerun recording), .mcap (a review MCAP for Foxglove), .mp4 (a video) or a folder",
             path.display()
         ),
     }
@@ -280,6 +296,7 @@ fn replay_one(
         rate_frames: args.rate,
         baseline: args.baseline,
         live: args.live.live(),
+        follow: args.follow,
         ..ReplayOptions::default()
     };
     run_replay(bag, models, &options, outputs, progress)?;
@@ -318,7 +335,12 @@ pub fn run_replay(
     if let Some(bar) = &bar {
         bar.finish_and_clear();
     }
-    let Some(output) = outputs.rrd.as_ref().or(outputs.mcap.as_ref()) else {
+    let Some(output) = outputs
+        .rrd
+        .as_ref()
+        .or(outputs.mcap.as_ref())
+        .or(outputs.video.as_ref())
+    else {
         anyhow::bail!("a replay needs an output");
     };
     let json_path = output.with_extension("json");
@@ -341,11 +363,16 @@ pub fn run_replay(
     let seconds =
         f64::from(report.frames.1 - report.frames.0 + 1) / bag.recording_meta().frame_rate_hz;
     let elapsed = started.elapsed().as_secs_f64();
-    let mut wrote: Vec<String> = [outputs.rrd.as_ref(), outputs.mcap.as_ref()]
-        .into_iter()
-        .flatten()
-        .map(|p| super::shown(p).display().to_string())
-        .collect();
+    let mut wrote: Vec<String> = [
+        outputs.rrd.as_ref(),
+        outputs.mcap.as_ref(),
+        outputs.video.as_ref(),
+        outputs.gif.as_ref(),
+    ]
+    .into_iter()
+    .flatten()
+    .map(|p| super::shown(p).display().to_string())
+    .collect();
     wrote.push(super::shown(&json_path).display().to_string());
     let mut open = String::new();
     if let Some(rrd) = &outputs.rrd {

@@ -65,6 +65,10 @@ pub struct TriageArgs {
     /// Write the metrics table as CSV instead of Parquet.
     #[arg(long)]
     pub csv: bool,
+    /// Also write a clip of each worst case: `clips/case_NN.mp4` (the case's span, following
+    /// the ego) and `clips/case_NN.gif`, which report.md shows.
+    #[arg(long)]
+    pub clips: bool,
     /// Live viewing of worst.rrd.
     #[command(flatten)]
     pub live: super::LiveArgs,
@@ -174,6 +178,7 @@ pub fn run(args: TriageArgs, progress: bool) -> anyhow::Result<()> {
         csv: args.csv,
         context_s: args.context_s,
         live: args.live.live(),
+        clips: args.clips,
     };
     if let Some(models) = &args.compare {
         let started = Instant::now();

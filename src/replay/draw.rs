@@ -254,40 +254,51 @@ fn log_ego(
     mean_pen: Pen,
     ego: &EgoDrawing,
 ) -> Result<(), VizError> {
-    let id = ego.track_id;
-    let mut strips: Vec<&[[f64; 2]]> = vec![&ego.truth, &ego.baseline];
-    let mut pens = vec![TRUTH_PEN, BASELINE_PEN];
-    let mut labels = vec![String::new(), String::new()];
-    for mode in &ego.modes {
-        if let Some(anchor) = &mode.anchor {
-            strips.push(anchor);
-            pens.push(ANCHOR_PEN);
-            labels.push(String::new());
-        }
-        for (ellipse, pen) in &mode.ellipses {
-            strips.push(ellipse);
-            pens.push(*pen);
-            labels.push(String::new());
-        }
-    }
-    for mode in &ego.modes {
-        strips.push(&mode.path);
-        pens.push(mode.pen);
-        labels.push(format!("{id} p={:.2}", mode.probability));
-    }
-    strips.push(&ego.mean);
-    pens.push(mean_pen);
-    labels.push(String::new());
+    let strokes = ego.strokes(mean_pen);
     viz::log_strokes(
         rec,
-        &viz::prediction_entity(model, id),
-        &strips,
-        &pens
+        &viz::prediction_entity(model, ego.track_id),
+        &strokes.iter().map(|(path, _, _)| *path).collect::<Vec<_>>(),
+        &strokes
             .iter()
-            .map(|p| (pen_color(*p), p.radius_m))
+            .map(|(_, p, _)| (pen_color(*p), p.radius_m))
             .collect::<Vec<_>>(),
-        labels,
+        strokes.iter().map(|(_, _, label)| label.clone()).collect(),
     )
+}
+
+/// A stroke of a drawing: its points (site frame), its pen and its label.
+pub(crate) type Stroke<'a> = (&'a [[f64; 2]], Pen, String);
+
+impl EgoDrawing {
+    /// What the ego's prediction draws, in drawing order, with its pens and labels: the
+    /// truth, the baseline, the anchors, the ellipses, the modes (labelled with their
+    /// probabilities) and the mixture mean on top, with `mean_pen` (Rerun and the video draw
+    /// the same).
+    pub fn strokes(&self, mean_pen: Pen) -> Vec<Stroke<'_>> {
+        let id = self.track_id;
+        let mut out: Vec<Stroke> = vec![
+            (&self.truth, TRUTH_PEN, String::new()),
+            (&self.baseline, BASELINE_PEN, String::new()),
+        ];
+        for mode in &self.modes {
+            if let Some(anchor) = &mode.anchor {
+                out.push((anchor, ANCHOR_PEN, String::new()));
+            }
+            for (ellipse, pen) in &mode.ellipses {
+                out.push((ellipse, *pen, String::new()));
+            }
+        }
+        for mode in &self.modes {
+            out.push((
+                &mode.path,
+                mode.pen,
+                format!("{id} p={:.2}", mode.probability),
+            ));
+        }
+        out.push((&self.mean, mean_pen, String::new()));
+        out
+    }
 }
 
 /// Clears `model`'s drawn prediction of each of `egos` at the current time.

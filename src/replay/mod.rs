@@ -6,6 +6,7 @@
 mod case;
 mod draw;
 mod foxglove;
+mod video;
 mod window;
 
 use std::collections::BTreeMap;
@@ -44,6 +45,9 @@ pub struct ReplayOptions {
     pub window_frames: u32,
     /// A viewer to stream to while the file is written.
     pub live: Option<viz::Live>,
+    /// The video follows this road user (centred on it, [`crate::video::FOLLOW_WIDTH_M`]
+    /// wide) instead of showing the whole site.
+    pub follow: Option<u32>,
 }
 
 impl Default for ReplayOptions {
@@ -56,6 +60,7 @@ impl Default for ReplayOptions {
             baseline: Baseline::Cv,
             window_frames: 750,
             live: None,
+            follow: None,
         }
     }
 }
@@ -72,6 +77,9 @@ pub enum ReplayError {
     /// Writing the Rerun recording failed.
     #[error(transparent)]
     Viz(#[from] VizError),
+    /// Writing the video failed.
+    #[error(transparent)]
+    Video(#[from] crate::video::VideoError),
     /// The options ask for something the recording does not have.
     #[error("{0}")]
     Options(String),
@@ -375,6 +383,10 @@ pub struct ReplayOutputs {
     pub rrd: Option<PathBuf>,
     /// The review MCAP (.mcap): the scene and the predictions for Foxglove.
     pub mcap: Option<PathBuf>,
+    /// A video of the top view (.mp4, H.264, 1280x720 at the recording's frame rate).
+    pub video: Option<PathBuf>,
+    /// An animated GIF of the same frames (a quarter of the size, every other frame).
+    pub gif: Option<PathBuf>,
 }
 
 /// Replays `bag` through `models` (drawn side by side, see [`check_models`]) into `outputs`
@@ -388,13 +400,18 @@ pub fn replay(
     outputs: &ReplayOutputs,
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<ReplayReport, ReplayError> {
-    let paths: Vec<&Path> = [outputs.rrd.as_deref(), outputs.mcap.as_deref()]
-        .into_iter()
-        .flatten()
-        .collect();
+    let paths: Vec<&Path> = [
+        outputs.rrd.as_deref(),
+        outputs.mcap.as_deref(),
+        outputs.video.as_deref(),
+        outputs.gif.as_deref(),
+    ]
+    .into_iter()
+    .flatten()
+    .collect();
     if paths.is_empty() {
         return Err(ReplayError::Options(
-            "a replay needs an output: a .rrd, a .mcap or both".to_string(),
+            "a replay needs an output: a .rrd, a .mcap, a .mp4 or several".to_string(),
         ));
     }
     check_models(models)?;
@@ -410,15 +427,15 @@ pub fn replay(
             let mut tmps = tmps.iter();
             let rrd = outputs.rrd.as_ref().and_then(|_| tmps.next());
             let mcap = outputs.mcap.as_ref().and_then(|_| tmps.next());
-            replay_into(
-                bag,
-                site,
-                models,
-                options,
-                rrd.map(PathBuf::as_path),
-                mcap.map(PathBuf::as_path),
-                progress,
-            )
+            let video = outputs.video.as_ref().and_then(|_| tmps.next());
+            let gif = outputs.gif.as_ref().and_then(|_| tmps.next());
+            let temporary = ReplayOutputs {
+                rrd: rrd.cloned(),
+                mcap: mcap.cloned(),
+                video: video.cloned(),
+                gif: gif.cloned(),
+            };
+            replay_into(bag, site, models, options, &temporary, progress)
         },
         |path, source| ReplayError::Io {
             path: path.to_path_buf(),
@@ -438,6 +455,9 @@ struct ModelTrack<'a> {
     chart: bool,
     colour: crate::style::Rgb,
     mean_pen: draw::Pen,
+    /// The predictions on screen (the last prediction frame's, less the egos that left),
+    /// for the video.
+    shown: Vec<draw::EgoDrawing>,
 }
 
 /// The replay proper, into the temporary files.
@@ -446,10 +466,10 @@ fn replay_into(
     site: &Site,
     models: &[ReplayModel],
     options: &ReplayOptions,
-    rrd: Option<&Path>,
-    mcap: Option<&Path>,
+    outputs: &ReplayOutputs,
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<ReplayReport, ReplayError> {
+    let (rrd, mcap) = (outputs.rrd.as_deref(), outputs.mcap.as_deref());
     let meta = bag.recording_meta().clone();
     let predictor = models[0].predictor;
     let (first, last) = frame_range(bag, predictor, options)?;
@@ -537,10 +557,21 @@ fn replay_into(
                 chart: false,
                 colour: draw::model_color(k),
                 mean_pen: draw::mean_pen(k, models.len()),
+                shown: Vec::new(),
             }
         })
         .collect();
     let mut predictions = 0;
+    let mut video = match (&outputs.video, &outputs.gif) {
+        (None, None) => None,
+        _ => Some(video::ReplayVideo::create(
+            outputs,
+            &background,
+            site.image.meters_per_px(),
+            models.len(),
+            meta.frame_rate_hz,
+        )?),
+    };
     let predictors: Vec<&Predictor> = models.iter().map(|m| m.predictor).collect();
     let frames = for_each_window(
         bag,
@@ -580,6 +611,7 @@ fn replay_into(
                         .collect();
                     draw::clear_predictions(&rec, state.model.name, left)?;
                     state.drawn.retain(|id| !gone.contains(id));
+                    state.shown.retain(|e| !gone.contains(&e.track_id));
                 }
                 if let Some(review) = review.as_mut() {
                     review.road_users(recording, &metadata, frame, rows)?;
@@ -588,10 +620,11 @@ fn replay_into(
                 while k < p.kept.len() && p.set.meta[p.kept[k]].frame == frame {
                     k += 1;
                 }
-                if !frame.is_multiple_of(options.rate_frames) {
-                    continue;
-                }
+                let predicted_now = frame.is_multiple_of(options.rate_frames);
                 for (m, state) in states.iter_mut().enumerate() {
+                    if !predicted_now {
+                        break;
+                    }
                     let measure = &mut state.measure;
                     let model = state.model;
                     let mut drawing = Drawing::new(model.name, state.mean_pen);
@@ -635,6 +668,7 @@ fn replay_into(
                             viz::clear(&rec, &viz::maneuvers_entity(model.name))?;
                             state.chart = false;
                         }
+                        state.shown.clear();
                         continue;
                     }
                     drawing.log(&rec, state.colour)?;
@@ -662,6 +696,29 @@ fn replay_into(
                         predictions += measure.cases.len();
                     }
                     measure.forget_samples();
+                    state.shown = drawing.egos;
+                }
+                if let Some(video) = video.as_mut() {
+                    let panels: Vec<video::PanelState> = states
+                        .iter()
+                        .map(|state| video::PanelState {
+                            name: state.model.name,
+                            variant: state.model.predictor.config.variant.name(),
+                            several: models.len() > 1,
+                            running: state.measure.model.main().figures(),
+                            baseline: state.measure.baseline.figures(),
+                            shown: &state.shown,
+                            mean_pen: state.mean_pen,
+                        })
+                        .collect();
+                    video.frame(
+                        recording,
+                        rows,
+                        frame,
+                        meta.frame_rate_hz,
+                        options.follow,
+                        &panels,
+                    )?;
                 }
             }
             // The rows of the road users that left stay in the batcher until flushed: a
@@ -691,6 +748,9 @@ fn replay_into(
     drop(rec);
     if let Some(review) = review {
         review.finish()?;
+    }
+    if let Some(video) = video {
+        video.finish()?;
     }
     Ok(ReplayReport {
         recording_id: meta.recording_id,

@@ -56,6 +56,8 @@ pub struct TriageOptions {
     pub context_s: f64,
     /// A viewer to stream worst.rrd to while it is written.
     pub live: Option<crate::viz::Live>,
+    /// Write a clip (MP4 and GIF) of each worst case into `clips/`.
+    pub clips: bool,
 }
 
 impl Default for TriageOptions {
@@ -70,6 +72,7 @@ impl Default for TriageOptions {
             csv: false,
             context_s: 4.0,
             live: None,
+            clips: false,
         }
     }
 }
@@ -202,6 +205,60 @@ pub struct TriageReport {
     pub files: Vec<PathBuf>,
 }
 
+/// The file of the clip of worst case `rank` (0-based), relative to the output folder.
+pub fn clip_name(rank: usize, extension: &str) -> String {
+    format!("clips/case_{:02}.{extension}", rank + 1)
+}
+
+/// Writes a clip of each worst case: the case's span (`context_s` before and after t),
+/// following the ego, its prediction by `model`, as `clips/case_NN.mp4` and `.gif`.
+fn clips(
+    inputs: &[Input],
+    model: crate::replay::ReplayModel,
+    cases: &[CaseRecord],
+    worst: &[usize],
+    options: &TriageOptions,
+    out_dir: &Path,
+) -> Result<Vec<PathBuf>, TriageError> {
+    let dir = out_dir.join("clips");
+    std::fs::create_dir_all(&dir).map_err(io_error(&dir))?;
+    let mut files = Vec::new();
+    for (rank, &i) in worst.iter().enumerate() {
+        let case = &cases[i];
+        let Some(input) = inputs
+            .iter()
+            .find(|x| x.bag.recording_meta().recording_id == case.recording_id)
+        else {
+            continue;
+        };
+        let rate = input.bag.recording_meta().frame_rate_hz;
+        let context = (options.context_s * rate).round() as u32;
+        let replay_options = ReplayOptions {
+            frames: Some((case.frame.saturating_sub(context), case.frame + context)),
+            tracks: Some(vec![case.track_id]),
+            follow: Some(case.track_id),
+            baseline: options.baseline,
+            ..ReplayOptions::default()
+        };
+        let outputs = crate::replay::ReplayOutputs {
+            video: Some(out_dir.join(clip_name(rank, "mp4"))),
+            gif: Some(out_dir.join(clip_name(rank, "gif"))),
+            ..crate::replay::ReplayOutputs::default()
+        };
+        crate::replay::replay(
+            &input.bag,
+            &input.site,
+            &[model],
+            &replay_options,
+            &outputs,
+            &mut |_, _| {},
+        )?;
+        files.extend(outputs.video);
+        files.extend(outputs.gif);
+    }
+    Ok(files)
+}
+
 /// Triages `inputs` with `predictor` into `out_dir`: `report.md` with `plots/*.svg`,
 /// `worst.rrd` and `metrics.parquet` (or `metrics.csv`).
 pub fn triage(
@@ -249,6 +306,9 @@ pub fn triage(
     }];
     worst::write(inputs, &models, &cases, &worst, options, &rrd)?;
     files.push(rrd);
+    if options.clips {
+        files.extend(clips(inputs, models[0], &cases, &worst, options, out_dir)?);
+    }
     let mut report = TriageReport {
         predictions: cases.len(),
         selected,

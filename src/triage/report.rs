@@ -436,6 +436,26 @@ pub(crate) fn write(
             start + 2.0 * context
         );
     }
+    if options.clips {
+        let _ = writeln!(
+            md,
+            "\nEach case as a clip ({context:.0} s before and after t, following the ego; the MP4 beside each):\n"
+        );
+        for (rank, &i) in report.worst.iter().enumerate() {
+            let c = &report.cases[i];
+            let _ = writeln!(
+                md,
+                "**{}.** recording {:02}, track {}, frame {} ([MP4]({}))\n\n![case {}]({})\n",
+                rank + 1,
+                c.recording_id,
+                c.track_id,
+                c.frame,
+                super::clip_name(rank, "mp4"),
+                rank + 1,
+                super::clip_name(rank, "gif")
+            );
+        }
+    }
     let _ = writeln!(md, "\n## Plots\n");
     for (title, path) in &plots {
         let name = path

@@ -347,12 +347,24 @@ pub fn clear(rec: &RecordingStream, entity: &str) -> Result<(), VizError> {
 }
 
 /// The outline of a road user's oriented box, closed, in the view's frame.
+impl AgentBox {
+    /// The corners of the oriented box in the site frame, closed (the first again last).
+    pub fn corners_m(&self) -> [[f64; 2]; 5] {
+        let (s, c) = self.heading_deg.to_radians().sin_cos();
+        let (hl, hw) = (self.size_m[0] / 2.0, self.size_m[1] / 2.0);
+        [(hl, hw), (hl, -hw), (-hl, -hw), (-hl, hw), (hl, hw)].map(|(u, v)| {
+            [
+                self.center_m[0] + u * c - v * s,
+                self.center_m[1] + u * s + v * c,
+            ]
+        })
+    }
+}
+
 fn box_outline(a: &AgentBox) -> Vec<[f32; 2]> {
-    let (s, c) = a.heading_deg.to_radians().sin_cos();
-    let (hl, hw) = (a.size_m[0] / 2.0, a.size_m[1] / 2.0);
-    [(hl, hw), (hl, -hw), (-hl, -hw), (-hl, hw), (hl, hw)]
+    a.corners_m()
         .iter()
-        .map(|(u, v)| view_point(a.center_m[0] + u * c - v * s, a.center_m[1] + u * s + v * c))
+        .map(|p| view_point(p[0], p[1]))
         .collect()
 }
 

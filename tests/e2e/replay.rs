@@ -788,3 +788,79 @@ fn models_that_cannot_be_replayed_together_are_named() {
         !name.to_string_lossy().ends_with(".rrd") && !name.to_string_lossy().ends_with(".mcap")
     }));
 }
+
+/// An MP4's video track read back with the muxer's own reader: (width, height, frames,
+/// duration in s).
+fn mp4_facts(path: &Path) -> (u16, u16, u32, f64) {
+    let bytes = std::fs::read(path).unwrap();
+    let reader =
+        mp4::Mp4Reader::read_header(std::io::Cursor::new(&bytes), bytes.len() as u64).unwrap();
+    let (&id, track) = reader.tracks().iter().next().expect("a track");
+    assert_eq!(track.media_type().unwrap(), mp4::MediaType::H264);
+    (
+        track.width(),
+        track.height(),
+        reader.sample_count(id).unwrap(),
+        reader.duration().as_secs_f64(),
+    )
+}
+
+#[test]
+fn a_replay_writes_a_video_that_players_read() {
+    let dir = tempfile::tempdir().unwrap();
+    let video = dir.path().join("clip.mp4");
+    let stdout = replay(&video, &["--from-frame", "500", "--to-frame", "600"]);
+    assert!(stdout.contains("clip.mp4"), "{stdout}");
+    // Every frame of the range, 1280x720 at 25 Hz.
+    let (w, h, frames, duration) = mp4_facts(&video);
+    assert_eq!((w, h, frames), (1280, 720, 101));
+    assert!((duration - 101.0 / 25.0).abs() < 0.05, "{duration}");
+    // ffprobe, where the distribution's ffmpeg is installed, reads the same.
+    if let Ok(probe) = Command::new("ffprobe")
+        .args(["-v", "error", "-count_frames", "-select_streams", "v:0"])
+        .args([
+            "-show_entries",
+            "stream=codec_name,width,height,nb_read_frames",
+            "-of",
+            "json",
+        ])
+        .arg(&video)
+        .output()
+    {
+        let facts: Value = serde_json::from_slice(&probe.stdout).unwrap();
+        let stream = &facts["streams"][0];
+        assert_eq!(stream["codec_name"], "h264", "{facts}");
+        assert_eq!(stream["nb_read_frames"], "101", "{facts}");
+    }
+    // Beside a .rrd, following one road user, two models side by side.
+    let rrd = dir.path().join("two.rrd");
+    let second = edited_model(dir.path(), "2d", &|_| {});
+    replay(
+        &rrd,
+        &[
+            "--model",
+            second.to_str().unwrap(),
+            "--from-frame",
+            "500",
+            "--to-frame",
+            "540",
+            "--video",
+            "--follow",
+            "20",
+        ],
+    );
+    assert!(rrd.is_file());
+    assert_eq!(mp4_facts(&rrd.with_extension("mp4")).2, 41);
+}
+
+#[test]
+fn an_unwritable_video_path_is_a_clear_error_with_nothing_left() {
+    let dir = tempfile::tempdir().unwrap();
+    let video = dir.path().join("no/such/folder/clip.mp4");
+    let stderr = run_err(&replay_args(&video, &["--to-frame", "100"]));
+    assert!(
+        stderr.contains(video.parent().unwrap().to_str().unwrap()),
+        "{stderr}"
+    );
+    assert!(std::fs::read_dir(dir.path()).unwrap().next().is_none());
+}

@@ -375,3 +375,47 @@ fn compare_lists_where_each_model_is_worse() {
         "{stdout}"
     );
 }
+
+#[test]
+fn clips_of_the_worst_cases_play_and_the_report_shows_them() {
+    let (_, mcap, _) = reversing_car();
+    let out = tempfile::tempdir().unwrap();
+    run_ok(&triage_args(
+        mcap,
+        out.path(),
+        &[
+            "--top",
+            "2",
+            "--clips",
+            "--context-s",
+            "1",
+            "--to-frame",
+            "1500",
+        ],
+    ));
+    let md = std::fs::read_to_string(out.path().join("report.md")).unwrap();
+    for rank in 1..=2 {
+        let (gif, mp4) = (
+            format!("clips/case_{rank:02}.gif"),
+            format!("clips/case_{rank:02}.mp4"),
+        );
+        assert!(
+            md.contains(&format!("]({gif})")) && md.contains(&format!("]({mp4})")),
+            "{md}"
+        );
+        // 2 s of frames (1 s either side of t) in the MP4, every other one in the GIF.
+        let bytes = std::fs::read(out.path().join(&mp4)).unwrap();
+        let reader =
+            mp4::Mp4Reader::read_header(std::io::Cursor::new(&bytes), bytes.len() as u64).unwrap();
+        let (&id, track) = reader.tracks().iter().next().unwrap();
+        assert_eq!((track.width(), track.height()), (1280, 720));
+        assert_eq!(reader.sample_count(id).unwrap(), 51);
+        let file = std::fs::File::open(out.path().join(&gif)).unwrap();
+        let mut decoder = gif::DecodeOptions::new().read_info(file).unwrap();
+        let mut frames = 0;
+        while decoder.read_next_frame().unwrap().is_some() {
+            frames += 1;
+        }
+        assert_eq!((decoder.width(), decoder.height(), frames), (320, 180, 26));
+    }
+}
