@@ -362,6 +362,7 @@ impl GifClip {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::viz::AgentBox;
 
     #[test]
     fn annex_b_streams_split_into_their_nal_units() {
@@ -372,24 +373,41 @@ mod tests {
         assert_eq!(units, [&[0x67, 1, 2][..], &[0x68, 3], &[0x65, 4, 5]]);
     }
 
-    /// Frames of a moving square: the MP4 reads back with the muxer's own reader (size,
-    /// frame count, key frames), and its first frame decodes to the pixels drawn.
+    /// Frames of the renderer (the site's background, a car driving across it, a
+    /// predicted stroke): the MP4 reads back with the muxer's own reader (size, frame count,
+    /// key frames), and its first frame decodes to the renderer's image.
     #[test]
     fn an_mp4_reads_back_and_decodes_to_the_frames_drawn() {
         let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("square.mp4");
+        let path = dir.path().join("frames.mp4");
         let size = (320u32, 240u32);
+        let site = crate::site::Site::neuweiler();
+        let background = crate::site::render_background_png(&site).unwrap();
+        let mut renderer = Renderer::new(&background, site.image.meters_per_px(), size, 1).unwrap();
         let mut video = Mp4Video::create(&path, size, 25.0).unwrap();
-        let mut first = None;
+        let mut first: Option<Pixmap> = None;
+        let path_m = [[40.0, -40.0], [90.0, -60.0]];
         for i in 0..60u32 {
-            let mut pixmap = Pixmap::new(size.0, size.1).unwrap();
-            pixmap.fill(tiny_skia::Color::from_rgba8(40, 90, 160, 255));
-            let rect = tiny_skia::Rect::from_xywh(20.0 + 3.0 * i as f32, 60.0, 80.0, 80.0).unwrap();
-            let mut paint = tiny_skia::Paint::default();
-            paint.set_color_rgba8(240, 200, 40, 255);
-            pixmap.fill_rect(rect, &paint, tiny_skia::Transform::identity(), None);
-            video.push(&pixmap).unwrap();
-            first.get_or_insert(pixmap);
+            let car = AgentBox {
+                track_id: 7,
+                class: crate::round::AgentClass::Car,
+                center_m: [40.0 + f64::from(i), -40.0],
+                heading_deg: 0.0,
+                size_m: [4.5, 1.9],
+            };
+            let panel = Panel {
+                title: "3D-A",
+                lines: vec![format!("frame {i}")],
+                strokes: vec![StrokeRef {
+                    points: &path_m,
+                    rgb: [255, 255, 255],
+                    alpha: 255,
+                    radius_m: 0.5,
+                }],
+            };
+            let pixmap = renderer.render(&[car], &[], &[panel], "t = 0.00 s", None);
+            video.push(pixmap).unwrap();
+            first.get_or_insert_with(|| pixmap.clone());
         }
         video.finish().unwrap();
         let bytes = std::fs::read(&path).unwrap();
@@ -434,18 +452,13 @@ mod tests {
             })
             .sum::<f64>()
             / (320.0 * 240.0 * 3.0);
-        assert!(error < 6.0, "mean absolute error {error}");
-        // The square is where it was drawn: yellow inside, blue outside.
-        let at = |x: usize, y: usize| &rgb[(y * 320 + x) * 3..(y * 320 + x) * 3 + 3];
-        assert!(
-            at(60, 100)[0] > 200 && at(60, 100)[2] < 90,
-            "{:?}",
-            at(60, 100)
-        );
-        assert!(
-            at(200, 200)[2] > 130 && at(200, 200)[0] < 80,
-            "{:?}",
-            at(200, 200)
-        );
+        assert!(error < 8.0, "mean absolute error {error}");
+        // Nearly every pixel is within a few levels of the renderer's.
+        let close = rgb
+            .chunks(3)
+            .zip(drawn.data().chunks(4))
+            .filter(|(a, b)| (0..3).all(|c| (i32::from(a[c]) - i32::from(b[c])).abs() <= 24))
+            .count();
+        assert!(close as f64 > 0.95 * 320.0 * 240.0, "{close} pixels close");
     }
 }
