@@ -51,6 +51,10 @@ pub struct EvalArgs {
     /// Site file for the models' location (default: the embedded site of the location).
     #[arg(long)]
     pub site: Option<PathBuf>,
+    /// Evaluate the models without their calibration (calibration.json, from `roundview
+    /// calibrate`): the deviations as the networks give them.
+    #[arg(long)]
+    pub no_calibration: bool,
 }
 
 /// A split on the command line.
@@ -77,6 +81,15 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
                 .with_context(|| format!("failed to load the model {}", dir.display()))
         })
         .collect::<anyhow::Result<Vec<_>>>()?;
+    let predictors: Vec<Predictor> = predictors
+        .into_iter()
+        .map(|mut p| {
+            if args.no_calibration {
+                p.calibration = None;
+            }
+            p
+        })
+        .collect();
     let method = &predictors[0].config.method;
     let location = predictors[0].config.location_id;
     if let Some((dir, other)) = args

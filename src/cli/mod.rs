@@ -3,6 +3,7 @@
 //! chain once and exits with code 1 (usage errors: 2).
 
 mod anchors;
+mod calibrate;
 mod convert;
 mod demo;
 mod eval;
@@ -63,6 +64,9 @@ pub enum Command {
     Train(train::TrainArgs),
     /// Evaluate trained models and the physics baselines (the paper's table).
     Eval(eval::EvalArgs),
+    /// Fit a model's deviation scale per future step on the validation split (its
+    /// calibration.json) and report the NLL and coverage with and without it.
+    Calibrate(calibrate::CalibrateArgs),
 }
 
 /// Runs the command line and returns the process's exit code.
@@ -101,6 +105,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Anchors(args) => anchors::run(args),
         Command::Train(args) => train::run(args, progress),
         Command::Eval(args) => eval::run(args),
+        Command::Calibrate(args) => calibrate::run(args),
     }
 }
 

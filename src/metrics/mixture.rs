@@ -4,62 +4,96 @@
 use super::calibration::{SampleCalibration, coverage_level, mahalanobis_sq};
 use crate::model::Prediction;
 
-/// Log-density of the point (x, y[, heading]) error e under a Gaussian with deviations s and
-/// shared correlation r (2 or 3 dimensions).
-pub(crate) fn log_density(e: &[f64], s: &[f64], r: f64) -> f64 {
+/// The log-normaliser and the quadratic form of the point (x, y[, heading]) error `e` under
+/// a Gaussian with deviations `s` and shared correlation `r` (2 or 3 dimensions): its
+/// log-density is `log_norm - quad / 2`, and with every deviation scaled by c it is
+/// `log_norm - d ln c - quad / (2 c²)`.
+pub fn gaussian_terms(e: &[f64], s: &[f64], r: f64) -> (f64, f64) {
     let z: Vec<f64> = e.iter().zip(s).map(|(e, s)| e / s).collect();
     let log_s: f64 = s.iter().map(|s| s.ln()).sum();
     let ln_2pi = (2.0 * std::f64::consts::PI).ln();
     if z.len() == 2 {
         let quad = (z[0] * z[0] + z[1] * z[1] - 2.0 * r * z[0] * z[1]) / (1.0 - r * r);
-        -(0.5 * quad + log_s + 0.5 * (1.0 - r * r).ln() + ln_2pi)
+        (-(log_s + 0.5 * (1.0 - r * r).ln() + ln_2pi), quad)
     } else {
         let sq: f64 = z.iter().map(|v| v * v).sum();
         let sum: f64 = z.iter().sum();
         let quad = (sq - r / (1.0 + 2.0 * r) * sum * sum) / (1.0 - r);
         let log_det = 2.0 * (1.0 - r).ln() + (1.0 + 2.0 * r).ln();
-        -(0.5 * quad + log_s + 0.5 * log_det + 1.5 * ln_2pi)
+        (-(log_s + 0.5 * log_det + 1.5 * ln_2pi), quad)
     }
+}
+
+/// For every step of sample `b` with a truth, each mode's (log P(k) + log-normaliser,
+/// quadratic form) of the truth (see [`gaussian_terms`]); None where the truth does not
+/// exist. Modes of probability 0 are left out.
+pub fn mode_terms(
+    prediction: &Prediction,
+    b: usize,
+    truth: &[[f32; 3]],
+    mask: &[f32],
+) -> Vec<Option<Vec<(f64, f64)>>> {
+    let (k_modes, steps, d) = (prediction.modes, prediction.steps, prediction.dims);
+    let probabilities = prediction.probabilities(b);
+    (0..steps)
+        .map(|s| {
+            if mask[s] < 0.5 {
+                return None;
+            }
+            let terms = probabilities
+                .iter()
+                .enumerate()
+                .filter(|(_, p)| **p > 0.0)
+                .map(|(k, &p)| {
+                    let mean = prediction.point(b, k, s);
+                    let base = ((b * k_modes + k) * steps + s) * d;
+                    let sigma: Vec<f64> = prediction.sigma[base..base + d]
+                        .iter()
+                        .map(|&v| f64::from(v))
+                        .collect();
+                    let rho = f64::from(prediction.rho[(b * k_modes + k) * steps + s]);
+                    let mut e: Vec<f64> =
+                        (0..d).map(|i| f64::from(truth[s][i] - mean[i])).collect();
+                    if d == 3 {
+                        e[2] = crate::dataset::wrap_angle(e[2]);
+                    }
+                    let (log_norm, quad) = gaussian_terms(&e, &sigma, rho);
+                    (f64::from(p).ln() + log_norm, quad)
+                })
+                .collect();
+            Some(terms)
+        })
+        .collect()
+}
+
+/// -log sum_k exp(w_k - d ln c - q_k / (2 c²)) of one step's mode terms (w, q), with every
+/// deviation scaled by `scale`: the step's NLL under the scaled mixture.
+pub fn scaled_step_nll(terms: &[(f64, f64)], dims: usize, scale: f64) -> f64 {
+    let shift = dims as f64 * scale.ln();
+    let c2 = 2.0 * scale * scale;
+    let max = terms
+        .iter()
+        .map(|(w, q)| w - q / c2)
+        .fold(f64::NEG_INFINITY, f64::max);
+    if !max.is_finite() {
+        return f64::INFINITY;
+    }
+    let sum: f64 = terms.iter().map(|(w, q)| (w - q / c2 - max).exp()).sum();
+    shift - max - sum.ln()
 }
 
 /// Mean over valid steps of -log sum_k P(k) N(truth; mode k) for sample b of a prediction.
 pub fn mixture_nll(prediction: &Prediction, b: usize, truth: &[[f32; 3]], mask: &[f32]) -> f64 {
-    let (k_modes, steps, d) = (prediction.modes, prediction.steps, prediction.dims);
-    let probabilities = prediction.probabilities(b);
-    let (mut total, mut count) = (0.0, 0usize);
-    for s in 0..steps {
-        if mask[s] < 0.5 {
-            continue;
-        }
-        let mut terms = Vec::with_capacity(k_modes);
-        for (k, &p) in probabilities.iter().enumerate() {
-            if p <= 0.0 {
-                continue;
-            }
-            let mean = prediction.point(b, k, s);
-            let base = ((b * k_modes + k) * steps + s) * d;
-            let sigma: Vec<f64> = prediction.sigma[base..base + d]
-                .iter()
-                .map(|&v| f64::from(v))
-                .collect();
-            let rho = f64::from(prediction.rho[(b * k_modes + k) * steps + s]);
-            let mut e: Vec<f64> = (0..d).map(|i| f64::from(truth[s][i] - mean[i])).collect();
-            if d == 3 {
-                e[2] = crate::dataset::wrap_angle(e[2]);
-            }
-            terms.push(f64::from(p).ln() + log_density(&e, &sigma, rho));
-        }
-        let max = terms.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        if max.is_finite() {
-            let lse = max + terms.iter().map(|t| (t - max).exp()).sum::<f64>().ln();
-            total -= lse;
-            count += 1;
-        }
-    }
-    if count == 0 {
+    let steps: Vec<f64> = mode_terms(prediction, b, truth, mask)
+        .into_iter()
+        .flatten()
+        .map(|terms| scaled_step_nll(&terms, prediction.dims, 1.0))
+        .filter(|v| v.is_finite())
+        .collect();
+    if steps.is_empty() {
         f64::NAN
     } else {
-        total / count as f64
+        steps.iter().sum::<f64>() / steps.len() as f64
     }
 }
 
@@ -135,7 +169,8 @@ mod tests {
     #[test]
     fn the_nll_of_a_standard_normal_at_its_mean() {
         let e = [0.0, 0.0, 0.0];
-        let nll = -log_density(&e, &[1.0, 1.0, 1.0], 0.0);
+        let (log_norm, quad) = gaussian_terms(&e, &[1.0, 1.0, 1.0], 0.0);
+        let nll = -(log_norm - 0.5 * quad);
         assert!((nll - 1.5 * (2.0 * std::f64::consts::PI).ln()).abs() < 1e-12);
     }
 

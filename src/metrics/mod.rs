@@ -25,7 +25,9 @@ pub use evaluate::{
     Diagnostics, ModelEvaluator, ModelSample, evaluate_baseline, evaluate_baseline_per_sample,
     evaluate_model, evaluate_model_per_sample, main_row_name, maneuver_of, truth_of,
 };
-pub use mixture::{brier_min_fde, mixture_nll, sample_calibration};
+pub use mixture::{
+    brier_min_fde, gaussian_terms, mixture_nll, mode_terms, sample_calibration, scaled_step_nll,
+};
 pub use table::table;
 
 /// Step groups of the paper's 1/2/3/4 s figures (1-based, inclusive).

@@ -2,6 +2,7 @@
 //! (2D, 3D, 3D-M, 3D-A), the losses, training, the physics baselines, and `Predictor`, which
 //! loads a model directory and predicts the 24-mode Gaussian mixture.
 
+mod calibration;
 mod config;
 mod loss;
 mod lstm;
@@ -36,6 +37,7 @@ pub(crate) fn contiguous_f32<'a>(
 
 use std::path::PathBuf;
 
+pub use calibration::{CALIBRATION_FILE, ScaleFit, SigmaScale};
 pub use config::{KeepBy, ModelConfig, PredictorConfig, TrainingConfig, Variant};
 pub use loss::{cross_entropy, gaussian_nll, masked_mse, masked_nll};
 pub use lstm::Lstm;

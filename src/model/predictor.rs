@@ -171,6 +171,9 @@ pub struct Predictor {
     pub config: PredictorConfig,
     /// The anchors (3D-A only).
     pub anchors: Option<Anchors>,
+    /// The calibration of its deviations (the model directory's `calibration.json`), applied
+    /// by [`Predictor::predict`]; None predicts the deviations as the network gives them.
+    pub calibration: Option<super::SigmaScale>,
     varmap: VarMap,
     net: Net,
     anchor_tensor: Option<Tensor>,
@@ -185,6 +188,11 @@ impl Predictor {
         hash.write(super::compact_json(&self.config, "the model configuration")?.as_bytes());
         if let Some(anchors) = &self.anchors {
             hash.write(super::compact_json(anchors, "the anchors")?.as_bytes());
+        }
+        if let Some(calibration) = &self.calibration {
+            for scale in &calibration.per_step {
+                hash.write(&scale.to_le_bytes());
+            }
         }
         let data = self
             .varmap
@@ -294,6 +302,7 @@ impl Predictor {
         Ok(Predictor {
             config,
             anchors,
+            calibration: None,
             varmap,
             net,
             anchor_tensor,
@@ -337,7 +346,22 @@ impl Predictor {
             path: weights.clone(),
             message: format!("weights do not match the configuration ({e})"),
         })?;
-        Predictor::assemble(config, anchors, varmap, net, device)
+        let calibration = super::SigmaScale::load(dir)?;
+        if let Some(c) = &calibration
+            && c.per_step.len() != config.method.future_steps
+        {
+            return Err(ModelError::Invalid {
+                path: dir.join(super::CALIBRATION_FILE),
+                message: format!(
+                    "per_step: {} scales for a future of {} steps",
+                    c.per_step.len(),
+                    config.method.future_steps
+                ),
+            });
+        }
+        let mut predictor = Predictor::assemble(config, anchors, varmap, net, device)?;
+        predictor.calibration = calibration;
+        Ok(predictor)
     }
 
     /// Saves the weights, configuration and anchors into `dir`.
@@ -356,6 +380,20 @@ impl Predictor {
                 &dir.join(ANCHORS_FILE),
                 &super::pretty_json(anchors, "the anchors")?,
             )?;
+        }
+        // A calibration belongs to the weights it was fitted for: a model saved without one
+        // leaves none behind from earlier weights.
+        match &self.calibration {
+            Some(calibration) => calibration.save(dir)?,
+            None => {
+                let stale = dir.join(super::CALIBRATION_FILE);
+                if stale.is_file() {
+                    std::fs::remove_file(&stale).map_err(|source| ModelError::Io {
+                        path: stale,
+                        source,
+                    })?;
+                }
+            }
         }
         Ok(())
     }
@@ -507,7 +545,7 @@ impl Predictor {
             .as_ref()
             .map(|a| a.flatten_all()?.to_vec1())
             .transpose()?;
-        let (mean, sigma, rho) = mixture_from_raw(
+        let (mean, mut sigma, rho) = mixture_from_raw(
             &raw.flatten_all()?.to_vec1()?,
             modes,
             steps,
@@ -515,6 +553,13 @@ impl Predictor {
             anchors.as_deref(),
             self.config.model.rho_bound as f32,
         );
+        if let Some(calibration) = &self.calibration {
+            // sigma is B x K x F x d: step s of every point scaled by its factor.
+            for (point, values) in sigma.chunks_mut(d).enumerate() {
+                let scale = calibration.per_step[point % steps] as f32;
+                values.iter_mut().for_each(|v| *v *= scale);
+            }
+        }
         Ok(Prediction {
             batch: b,
             modes,

@@ -262,3 +262,54 @@ fn training_without_usable_samples_is_a_clear_error() {
         "{stderr}"
     );
 }
+
+#[test]
+fn calibrate_fits_a_scale_per_step_that_eval_applies_and_can_leave_out() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = short_dataset().to_str().unwrap().to_string();
+    let model = dir.path().join("model");
+    train_quick(&data, &model, "1", "256", &[]);
+    let eval = |extra: &[&str]| {
+        let json = dir.path().join("eval.json");
+        let json_arg = format!("--json={}", json.display());
+        let mut args = vec![
+            "eval",
+            &data,
+            "--models",
+            model.to_str().unwrap(),
+            "--split",
+            "test",
+            &json_arg,
+        ];
+        args.extend_from_slice(extra);
+        run_ok(&args);
+        let rows: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        rows[1]["nll"].as_f64().unwrap()
+    };
+    let before = eval(&[]);
+    let stdout = run_ok(&["calibrate", &data, "--model", model.to_str().unwrap()]);
+    assert!(stdout.contains("deviation scale per step"), "{stdout}");
+    assert!(
+        stdout.contains("validation  before") && stdout.contains("test        after"),
+        "{stdout}"
+    );
+    let written: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(model.join("calibration.json")).unwrap())
+            .unwrap();
+    let scales = written["per_step"].as_array().unwrap();
+    assert_eq!(scales.len(), 25);
+    assert!(scales.iter().all(|s| s.as_f64().unwrap() > 0.0));
+    // The fit never makes the validation NLL worse, and eval applies it.
+    assert!(written["nll_after"].as_f64().unwrap() <= written["nll_before"].as_f64().unwrap());
+    let after = eval(&[]);
+    assert_ne!(before, after);
+    assert_eq!(eval(&["--no-calibration"]), before);
+    // A damaged calibration is refused, naming the file.
+    std::fs::write(model.join("calibration.json"), "{\"per_step\": [1.0]}").unwrap();
+    let stderr = run_err(&["eval", &data, "--models", model.to_str().unwrap()]);
+    assert!(stderr.contains("calibration.json"), "{stderr}");
+    // New weights in the directory leave no calibration of the old ones behind.
+    train_quick(&data, &model, "1", "256", &[]);
+    assert!(!model.join("calibration.json").exists());
+}
