@@ -57,9 +57,15 @@ fn median(mut v: Vec<f64>) -> f64 {
     v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
 }
 
+/// The binary's allocator, so that the bench measures what `roundview train` runs.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 fn main() {
     // SAFETY: the first statement of main: no other thread exists yet.
-    unsafe { roundview::pin_thread_count() };
+    unsafe { roundview::process::pin_thread_count() };
+    // As `roundview train` does.
+    roundview::process::keep_freed_pages();
     let reps: usize = std::env::args()
         .skip_while(|a| a != "--reps")
         .nth(1)

@@ -6,10 +6,10 @@ use anyhow::Context;
 use clap::Args;
 
 use super::inputs;
-use crate::config::MethodConfig;
-use crate::dataset::{Split, compute_anchors, render_anchors_png};
-use crate::model::TrainingConfig;
-use crate::round::RecordingIds;
+use roundview::config::MethodConfig;
+use roundview::dataset::{Split, compute_anchors, render_anchors_png};
+use roundview::model::TrainingConfig;
+use roundview::round::RecordingIds;
 
 /// Arguments of `roundview anchors`.
 #[derive(Debug, Args)]
@@ -57,13 +57,14 @@ pub fn run(args: AnchorsArgs) -> anyhow::Result<()> {
     )
     .with_context(|| format!("{}: no anchors", args.data.path().display()))?;
     let json = serde_json::to_string_pretty(&anchors)? + "\n";
-    crate::fsio::write_atomically(&args.out, json.as_bytes())
+    roundview::fsio::write_atomically(&args.out, json.as_bytes())
         .context("failed to write the anchors")?;
     if let Some(png) = &args.png {
         let bytes = render_anchors_png(&anchors)
             .map_err(anyhow::Error::msg)
             .context("failed to draw the anchors")?;
-        crate::fsio::write_atomically(png, &bytes).context("failed to write the anchors' image")?;
+        roundview::fsio::write_atomically(png, &bytes)
+            .context("failed to write the anchors' image")?;
     }
     let fallbacks = anchors.source.iter().filter(|s| *s != "pair").count();
     super::print(&format!(

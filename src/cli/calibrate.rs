@@ -10,10 +10,10 @@ use anyhow::Context;
 use clap::Args;
 
 use super::inputs;
-use crate::dataset::Split;
-use crate::metrics::{Figures, evaluate_model, mode_terms, truth_of};
-use crate::model::{CALIBRATION_FILE, Predictor, ScaleFit, SigmaScale};
-use crate::round::RecordingIds;
+use roundview::dataset::Split;
+use roundview::metrics::{Figures, evaluate_model, mode_terms, truth_of};
+use roundview::model::{CALIBRATION_FILE, Predictor, ScaleFit, SigmaScale};
+use roundview::round::RecordingIds;
 
 /// Arguments of `roundview calibrate`.
 #[derive(Debug, Args)]
@@ -69,8 +69,8 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<()> {
         &site,
         &method,
     )?;
-    let validation = crate::dataset::evenly(set.indices(Split::Validation), args.max_samples);
-    let test = crate::dataset::evenly(set.indices(Split::Test), args.max_samples);
+    let validation = roundview::dataset::evenly(set.indices(Split::Validation), args.max_samples);
+    let test = roundview::dataset::evenly(set.indices(Split::Test), args.max_samples);
     if validation.is_empty() {
         anyhow::bail!(
             "{}: no validation samples to fit the calibration on",
@@ -82,7 +82,7 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<()> {
     predictor.calibration = None;
     let mut fit = ScaleFit::new(method.future_steps, predictor.config.variant.dims());
     for chunk in validation.chunks(256) {
-        let batch = crate::dataset::make_batch(&set, chunk, predictor.device())?;
+        let batch = roundview::dataset::make_batch(&set, chunk, predictor.device())?;
         let prediction = predictor.predict(&batch)?;
         for (b, &i) in chunk.iter().enumerate() {
             let (truth, mask) = truth_of(&set, i);
@@ -90,7 +90,7 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<()> {
         }
     }
     let (per_step, nll_before, nll_after) = fit.fit();
-    let main = crate::metrics::main_row_name(&predictor);
+    let main = roundview::metrics::main_row_name(&predictor);
     let main_row = |rows: Vec<Figures>| rows.into_iter().find(|f| f.name == main);
     let figures = |p: &Predictor, indices: &[usize]| -> anyhow::Result<Option<Figures>> {
         Ok(main_row(evaluate_model(p, &set, indices, false)?))

@@ -10,10 +10,10 @@ use anyhow::Context;
 use clap::Args;
 
 use super::inputs;
-use crate::bag::{ConvertStats, write_family_mcap, write_mcap};
-use crate::levelx::{Dataset, detect_all};
-use crate::round::{ReadOptions, RecordingFiles, RecordingIds, location_label};
-use crate::site::Site;
+use roundview::bag::{ConvertStats, write_family_mcap, write_mcap};
+use roundview::levelx::{Dataset, detect_all};
+use roundview::round::{ReadOptions, RecordingFiles, RecordingIds, location_label};
+use roundview::site::Site;
 
 /// Arguments of `roundview convert`.
 #[derive(Debug, Args)]
@@ -166,7 +166,7 @@ pub fn run(args: ConvertArgs, progress: bool) -> anyhow::Result<()> {
     // Every recording allocates and frees tens of MB (the parsed table, the blocks written back
     // for the round-trip check, the MCAP chunks): with the freed pages kept, the next
     // recording of a folder reuses them instead of having the kernel zero fresh ones.
-    crate::keep_freed_pages();
+    roundview::process::keep_freed_pages();
     let sites = Sites {
         chosen: inputs::chosen_site(args.site.as_deref())?,
         ..Sites::default()

@@ -6,10 +6,10 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Args;
 
-use crate::bag::{Bag, write_mcap};
-use crate::model::Predictor;
-use crate::replay::ReplayOptions;
-use crate::round::{read_recording, resolve_recordings};
+use roundview::bag::{Bag, write_mcap};
+use roundview::model::Predictor;
+use roundview::replay::ReplayOptions;
+use roundview::round::{read_recording, resolve_recordings};
 
 /// Arguments of `roundview demo`.
 #[derive(Debug, Args)]
@@ -27,8 +27,8 @@ pub struct DemoArgs {
 
 /// Runs `roundview demo`.
 pub fn run(args: DemoArgs, progress: bool) -> anyhow::Result<()> {
-    let input =
-        crate::shipped::embedded_recording().context("failed to provide the embedded recording")?;
+    let input = roundview::shipped::embedded_recording()
+        .context("failed to provide the embedded recording")?;
     let model = super::replay::model_or_default(&args.model)?;
     let predictor = Predictor::load(&model)
         .with_context(|| format!("failed to load the model {}", model.display()))?;
@@ -40,7 +40,7 @@ pub fn run(args: DemoArgs, progress: bool) -> anyhow::Result<()> {
     let mcap = args.out.join("demo.mcap");
     write_mcap(
         &recording,
-        Some(&crate::site::Site::neuweiler()),
+        Some(&roundview::site::Site::neuweiler()),
         &mcap,
         &mut |_, _| {},
     )
@@ -49,7 +49,7 @@ pub fn run(args: DemoArgs, progress: bool) -> anyhow::Result<()> {
     let name = super::replay::model_names(std::slice::from_ref(&model)).remove(0);
     super::replay::run_replay(
         &bag,
-        &[crate::replay::ReplayModel {
+        &[roundview::replay::ReplayModel {
             name: &name,
             predictor: &predictor,
         }],
@@ -57,17 +57,17 @@ pub fn run(args: DemoArgs, progress: bool) -> anyhow::Result<()> {
             live: args.live.live(),
             ..ReplayOptions::default()
         },
-        &crate::replay::ReplayOutputs {
+        &roundview::replay::ReplayOutputs {
             rrd: Some(args.out.join("demo.rrd")),
             mcap: Some(args.out.join("review.mcap")),
-            ..crate::replay::ReplayOutputs::default()
+            ..roundview::replay::ReplayOutputs::default()
         },
         progress,
     )?;
     super::triage::run_triage(
         &[super::triage::open_input(&mcap)?],
         &predictor,
-        &crate::triage::TriageOptions::default(),
+        &roundview::triage::TriageOptions::default(),
         &args.out.join("triage"),
         progress,
         false,

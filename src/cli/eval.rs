@@ -6,13 +6,13 @@ use anyhow::Context;
 use clap::Args;
 
 use super::inputs;
-use crate::dataset::Split;
-use crate::metrics::{
+use roundview::dataset::Split;
+use roundview::metrics::{
     Figures, comparison_table, evaluate_baseline_per_sample, evaluate_model_per_sample,
     paired_bootstrap, table,
 };
-use crate::model::{Baseline, Predictor};
-use crate::round::RecordingIds;
+use roundview::model::{Baseline, Predictor};
+use roundview::round::RecordingIds;
 
 /// Arguments of `roundview eval`.
 #[derive(Debug, Args)]
@@ -101,9 +101,9 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         anyhow::bail!(
             "the model {} is for {}, but {} is for {}: evaluate models of one location together",
             dir.display(),
-            crate::round::location_label(other.config.location_id),
+            roundview::round::location_label(other.config.location_id),
             args.models[0].display(),
-            crate::round::location_label(location)
+            roundview::round::location_label(location)
         );
     }
     let site = inputs::site_of_location(location, chosen.as_ref())?;
@@ -120,7 +120,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         SplitArg::Test => Some(Split::Test),
         SplitArg::All => None,
     };
-    let indices = crate::dataset::evenly(
+    let indices = roundview::dataset::evenly(
         split.map_or_else(|| (0..set.len()).collect(), |s| set.indices(s)),
         args.max_samples,
     );

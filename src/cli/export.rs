@@ -5,8 +5,8 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Args;
 
-use crate::bag::Bag;
-use crate::round::write_recording;
+use roundview::bag::Bag;
+use roundview::round::write_recording;
 
 /// Arguments of `roundview export`.
 #[derive(Debug, Args)]
@@ -20,9 +20,9 @@ pub struct ExportArgs {
 
 /// Runs `roundview export`.
 pub fn run(args: ExportArgs) -> anyhow::Result<()> {
-    if crate::bag::is_family(&args.input).context("failed to open the MCAP file")? {
+    if roundview::bag::is_family(&args.input).context("failed to open the MCAP file")? {
         let (dataset, id, rows, tracks) =
-            crate::bag::export_family(&args.input, &args.output.join("data"))
+            roundview::bag::export_family(&args.input, &args.output.join("data"))
                 .context("failed to write the files back")?;
         return super::print(&format!(
             "wrote {dataset} recording {id:02}: {rows} rows\n  {}\n",

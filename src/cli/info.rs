@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Args;
 
-use crate::bag::Bag;
+use roundview::bag::Bag;
 
 /// Arguments of `roundview info`.
 #[derive(Debug, Args)]
@@ -20,7 +20,7 @@ pub struct InfoArgs {
 
 /// Runs `roundview info`.
 pub fn run(args: InfoArgs) -> anyhow::Result<()> {
-    if crate::bag::is_family(&args.input).context("failed to open the MCAP file")? {
+    if roundview::bag::is_family(&args.input).context("failed to open the MCAP file")? {
         return family(&args);
     }
     let bag = Bag::open(&args.input).context("failed to open the MCAP file")?;
@@ -55,7 +55,7 @@ pub fn run(args: InfoArgs) -> anyhow::Result<()> {
         None => writeln!(
             out,
             "  site: none for {}: zones, labels and predictions do not apply",
-            crate::round::location_label(meta.location_id)
+            roundview::round::location_label(meta.location_id)
         )?,
     }
     write_contents(&mut out, &info.channels, &info.attachments)?;
@@ -76,7 +76,7 @@ fn write_recording_meta(
 /// The channels with their counts and schemas, and the attachments, a line each.
 fn write_contents(
     out: &mut String,
-    channels: &[crate::bag::ChannelInfo],
+    channels: &[roundview::bag::ChannelInfo],
     attachments: &[(String, String, u64)],
 ) -> std::fmt::Result {
     writeln!(out, "  channels:")?;
@@ -96,7 +96,8 @@ fn write_contents(
 
 /// `info` of an MCAP of highD, inD, exiD or uniD.
 fn family(args: &InfoArgs) -> anyhow::Result<()> {
-    let info = crate::bag::family_info(&args.input).context("failed to read the file's summary")?;
+    let info =
+        roundview::bag::family_info(&args.input).context("failed to read the file's summary")?;
     args.json.emit(&info)?;
     if !args.json.text() {
         return Ok(());

@@ -6,13 +6,13 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 
-use crate::bag::Bag;
-use crate::levelx::Dataset;
-use crate::round::{
+use roundview::bag::Bag;
+use roundview::levelx::Dataset;
+use roundview::round::{
     ReadOptions, Reading, RecordingFiles, RecordingIds, location_label, read_recording_meta_file,
     read_recording_with, resolve_all,
 };
-use crate::site::Site;
+use roundview::site::Site;
 
 /// The recordings that `paths` name, restricted to `ids`.
 pub(crate) fn find(
@@ -44,15 +44,15 @@ pub(crate) fn read_family(
     dataset: Dataset,
     strict: bool,
 ) -> anyhow::Result<(
-    crate::levelx::FamilyRecording,
-    Vec<crate::round::FormatError>,
+    roundview::levelx::FamilyRecording,
+    Vec<roundview::round::FormatError>,
 )> {
     let what = format!(
         "failed to read {dataset} recording {:02}",
         files.recording_id
     );
     let (recording, warnings) =
-        crate::levelx::read_family(&crate::levelx::family_files(files, dataset), dataset)
+        roundview::levelx::read_family(&roundview::levelx::family_files(files, dataset), dataset)
             .with_context(|| what.clone())?;
     if strict && let Some(first) = warnings.first() {
         return Err(anyhow::Error::new(first.clone()).context(format!("{what} (--strict)")));
@@ -136,7 +136,7 @@ pub(crate) fn at_location(
     quiet: bool,
 ) -> anyhow::Result<Vec<RecordingFiles>> {
     if let Some(other) = files.iter().find_map(|f| {
-        let dataset = crate::levelx::detect(f, None);
+        let dataset = roundview::levelx::detect(f, None);
         (dataset != Dataset::RounD).then(|| (f.tracks.clone(), dataset))
     }) {
         anyhow::bail!(

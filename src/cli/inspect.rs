@@ -5,11 +5,11 @@ use std::path::PathBuf;
 use clap::Args;
 
 use super::inputs;
-use crate::config::MethodConfig;
-use crate::levelx::{Dataset, FamilySummary, detect_all};
-use crate::round::{ReadOptions, RecordingIds};
-use crate::site::Site;
-use crate::summary::{overlaps_table, summarize};
+use roundview::config::MethodConfig;
+use roundview::levelx::{Dataset, FamilySummary, detect_all};
+use roundview::round::{ReadOptions, RecordingIds};
+use roundview::site::Site;
+use roundview::summary::{overlaps_table, summarize};
 
 /// Arguments of `roundview inspect`.
 #[derive(Debug, Args)]

@@ -23,7 +23,7 @@ use std::process::ExitCode;
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 
-use crate::site::Site;
+use roundview::site::Site;
 
 /// roundview: RounD recordings, maneuver-anchor trajectory prediction, replay and triage.
 #[derive(Debug, Parser)]
@@ -109,6 +109,21 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     }
 }
 
+/// A clap value parser for one of the library's enums: the values `all` spelled by `name`,
+/// listed by `--help` and in the error for any other (the library knows no clap).
+pub(crate) fn choice<T: Copy + Send + Sync + 'static>(
+    all: &'static [T],
+    name: fn(T) -> &'static str,
+) -> impl clap::builder::TypedValueParser<Value = T> {
+    use clap::builder::TypedValueParser as _;
+    clap::builder::PossibleValuesParser::new(all.iter().map(|&v| name(v))).map(move |s| {
+        // The parser above accepts only the names of `all`.
+        *all.iter()
+            .find(|&&v| name(v) == s)
+            .expect("a possible value")
+    })
+}
+
 /// Loads a site file, or the embedded Neuweiler site when none is given.
 pub(crate) fn load_site(path: Option<&Path>) -> anyhow::Result<Site> {
     match path {
@@ -129,7 +144,7 @@ pub struct LiveArgs {
         long,
         value_name = "URL",
         num_args = 0..=1,
-        default_missing_value = crate::viz::DEFAULT_VIEWER_URL,
+        default_missing_value = roundview::viz::DEFAULT_VIEWER_URL,
         conflicts_with = "spawn"
     )]
     pub connect: Option<String>,
@@ -137,10 +152,10 @@ pub struct LiveArgs {
 
 impl LiveArgs {
     /// The viewer to stream to, if any.
-    pub fn live(&self) -> Option<crate::viz::Live> {
+    pub fn live(&self) -> Option<roundview::viz::Live> {
         match (&self.connect, self.spawn) {
-            (Some(url), _) => Some(crate::viz::Live::Connect(url.clone())),
-            (None, true) => Some(crate::viz::Live::Spawn),
+            (Some(url), _) => Some(roundview::viz::Live::Connect(url.clone())),
+            (None, true) => Some(roundview::viz::Live::Spawn),
             (None, false) => None,
         }
     }
@@ -187,15 +202,15 @@ impl DataArg {
     /// which were skipped and `why` (the line `inputs::at_location` prints).
     pub(crate) fn samples_at(
         &self,
-        recordings: Option<&crate::round::RecordingIds>,
+        recordings: Option<&roundview::round::RecordingIds>,
         location: u32,
         why: &str,
         site: &Site,
-        method: &crate::config::MethodConfig,
-    ) -> anyhow::Result<crate::dataset::SampleSet> {
+        method: &roundview::config::MethodConfig,
+    ) -> anyhow::Result<roundview::dataset::SampleSet> {
         let found = inputs::find(std::slice::from_ref(self.path()), recordings)?;
         let recordings = inputs::at_location(found, location, why, false)?;
-        crate::dataset::samples_of(&recordings, site, method)
+        roundview::dataset::samples_of(&recordings, site, method)
             .with_context(|| format!("failed to read samples from {}", self.path().display()))
     }
 }
@@ -224,7 +239,7 @@ impl JsonArg {
         let text = serde_json::to_string_pretty(value)? + "\n";
         match target {
             None => print(&text),
-            Some(path) => crate::fsio::write_atomically(path, text.as_bytes())
+            Some(path) => roundview::fsio::write_atomically(path, text.as_bytes())
                 .context("failed to write the JSON"),
         }
     }

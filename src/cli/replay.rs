@@ -6,10 +6,12 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::Args;
 
-use crate::bag::Bag;
-use crate::metrics::table;
-use crate::model::{Baseline, Predictor};
-use crate::replay::{MAX_MODELS, ReplayModel, ReplayOptions, ReplayOutputs, ReplayReport, replay};
+use roundview::bag::Bag;
+use roundview::metrics::table;
+use roundview::model::{Baseline, Predictor};
+use roundview::replay::{
+    MAX_MODELS, ReplayModel, ReplayOptions, ReplayOutputs, ReplayReport, replay,
+};
 
 /// Arguments of `roundview replay`.
 #[derive(Debug, Args)]
@@ -62,7 +64,7 @@ pub struct ReplayArgs {
     #[arg(long, default_value_t = 4)]
     pub rate: u32,
     /// The baseline to compare with.
-    #[arg(long, value_enum, default_value = "cv")]
+    #[arg(long, value_parser = super::choice(&Baseline::ALL, Baseline::cli_name), default_value = "cv")]
     pub baseline: Baseline,
     /// Live viewing.
     #[command(flatten)]
@@ -71,7 +73,7 @@ pub struct ReplayArgs {
 
 /// The shipped default model (embedded in the binary, written out on first use).
 pub fn default_model() -> anyhow::Result<PathBuf> {
-    crate::shipped::default_model().context("failed to provide the shipped model")
+    roundview::shipped::default_model().context("failed to provide the shipped model")
 }
 
 /// `--model`, or the shipped default model.
@@ -145,7 +147,7 @@ pub fn load_models(dirs: &[PathBuf]) -> anyhow::Result<(Vec<PathBuf>, Vec<Predic
         .zip(&predictors)
         .map(|(name, predictor)| ReplayModel { name, predictor })
         .collect();
-    crate::replay::check_models(&named)?;
+    roundview::replay::check_models(&named)?;
     Ok((dirs, predictors))
 }
 
@@ -321,9 +323,9 @@ pub fn run_replay(
             "{}: recording {:02} is at {}, but the model ({}) is for {}",
             bag.path().display(),
             meta.recording_id,
-            crate::round::location_label(meta.location_id),
+            roundview::round::location_label(meta.location_id),
             predictor.config.variant.name(),
-            crate::round::location_label(predictor.config.location_id)
+            roundview::round::location_label(predictor.config.location_id)
         );
     }
     let site = super::inputs::site_of_bag(bag)?;
@@ -355,7 +357,7 @@ pub fn run_replay(
             .collect::<Vec<_>>(),
         "figures": report.figures,
     });
-    crate::fsio::write_atomically(
+    roundview::fsio::write_atomically(
         &json_path,
         (serde_json::to_string_pretty(&json)? + "\n").as_bytes(),
     )

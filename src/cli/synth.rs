@@ -6,8 +6,8 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::Args;
 
-use crate::round::write_recording;
-use crate::synth::{SynthConfig, simulate};
+use roundview::round::write_recording;
+use roundview::synth::{SynthConfig, simulate};
 
 /// Arguments of `roundview synth`.
 #[derive(Debug, Args)]

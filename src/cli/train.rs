@@ -6,13 +6,13 @@ use anyhow::Context;
 use clap::Args;
 
 use super::inputs;
-use crate::dataset::{Split, compute_anchors, evenly};
-use crate::metrics::{evaluate_model, table};
-use crate::model::{
+use roundview::dataset::{Split, compute_anchors, evenly};
+use roundview::metrics::{evaluate_model, table};
+use roundview::model::{
     CHECKPOINT_STATE, COMMAND_FILE, EpochReport, KeepBy, METRICS_FILE, Phase, Predictor,
     PredictorConfig, TrainProgress, Variant, WEIGHTS_FILE, train,
 };
-use crate::round::RecordingIds;
+use roundview::round::RecordingIds;
 
 /// Arguments of `roundview train`.
 #[derive(Debug, Args)]
@@ -28,7 +28,7 @@ pub struct TrainArgs {
     #[arg(long)]
     pub location: Option<u32>,
     /// The variant to train.
-    #[arg(long, value_enum, default_value = "3d-a")]
+    #[arg(long, value_parser = super::choice(&Variant::ALL, Variant::cli_name), default_value = "3d-a")]
     pub variant: Variant,
     /// The model directory to write.
     #[arg(long = "output", short, alias = "out")]
@@ -54,7 +54,7 @@ pub struct TrainArgs {
     pub decay_epochs: Option<usize>,
     /// Which validation figure picks the kept epoch (overrides the configuration; the
     /// method's is the validation loss).
-    #[arg(long, value_enum)]
+    #[arg(long, value_parser = super::choice(&KeepBy::ALL, KeepBy::cli_name))]
     pub keep_by: Option<KeepBy>,
     /// Seed.
     #[arg(long)]
@@ -118,6 +118,8 @@ impl TrainProgress for Bar {
 
 /// Runs `roundview train`.
 pub fn run(args: TrainArgs, progress: bool) -> anyhow::Result<()> {
+    // The training step allocates and frees tensors of several MB: keep the freed pages.
+    roundview::process::keep_freed_pages();
     let (location, site) = inputs::location_and_site(args.location, args.site.as_deref())?;
     let mut config = match &args.config {
         Some(path) => {
@@ -215,7 +217,7 @@ pub fn run(args: TrainArgs, progress: bool) -> anyhow::Result<()> {
         "epochs": state.epochs,
         "figures": figures,
     });
-    crate::fsio::write_atomically(
+    roundview::fsio::write_atomically(
         &args.out.join(METRICS_FILE),
         (serde_json::to_string_pretty(&metrics)? + "\n").as_bytes(),
     )?;
@@ -230,7 +232,7 @@ pub fn run(args: TrainArgs, progress: bool) -> anyhow::Result<()> {
         .and_then(|dir| std::fs::read_to_string(dir.join(COMMAND_FILE)).ok())
         .unwrap_or_default();
     commands.push_str(&(command.join(" ") + "\n"));
-    crate::fsio::write_atomically(&args.out.join(COMMAND_FILE), commands.as_bytes())?;
+    roundview::fsio::write_atomically(&args.out.join(COMMAND_FILE), commands.as_bytes())?;
     super::print(&format!(
         "trained {} ({} parameters), kept epoch {:?}\n{}",
         predictor.config.variant.name(),

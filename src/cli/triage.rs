@@ -7,11 +7,11 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::Args;
 
-use crate::bag::Bag;
-use crate::metrics::table;
-use crate::model::{Baseline, Predictor};
-use crate::round::AgentClass;
-use crate::triage::{Filter, Input, ManeuverFilter, Metric, TriageOptions};
+use roundview::bag::Bag;
+use roundview::metrics::table;
+use roundview::model::{Baseline, Predictor};
+use roundview::round::AgentClass;
+use roundview::triage::{Filter, Input, ManeuverFilter, Metric, TriageOptions};
 
 /// Arguments of `roundview triage`.
 #[derive(Debug, Args)]
@@ -29,7 +29,7 @@ pub struct TriageArgs {
     #[arg(long, short)]
     pub output: PathBuf,
     /// The metric cases are ranked by.
-    #[arg(long, value_enum, default_value = "fde-4s")]
+    #[arg(long, value_parser = super::choice(&Metric::ALL, Metric::cli_name), default_value = "fde-4s")]
     pub rank_by: Metric,
     /// Cases in the worst-case list and in worst.rrd.
     #[arg(long, default_value_t = 20)]
@@ -57,7 +57,7 @@ pub struct TriageArgs {
     #[arg(long)]
     pub to_frame: Option<u32>,
     /// The baseline to compare with.
-    #[arg(long, value_enum, default_value = "cv")]
+    #[arg(long, value_parser = super::choice(&Baseline::ALL, Baseline::cli_name), default_value = "cv")]
     pub baseline: Baseline,
     /// Context shown before and after each worst case, s.
     #[arg(long, default_value_t = 4.0)]
@@ -124,9 +124,9 @@ fn open_at_location(
         anyhow::bail!(
             "the model {} is for {}, but {} is for {}",
             dir.display(),
-            crate::round::location_label(other.config.location_id),
+            roundview::round::location_label(other.config.location_id),
             first.display(),
-            crate::round::location_label(location)
+            roundview::round::location_label(location)
         );
     }
     let bags = mcap_files(paths)?
@@ -195,14 +195,14 @@ pub fn run(args: TriageArgs, progress: bool) -> anyhow::Result<()> {
             format!("{} ({})", b.config.variant.name(), models[1].display()),
         ];
         let short = super::replay::model_names(&models[..2]);
-        let report = crate::triage::compare(
+        let report = roundview::triage::compare(
             &inputs,
             [
-                crate::replay::ReplayModel {
+                roundview::replay::ReplayModel {
                     name: &short[0],
                     predictor: &a,
                 },
-                crate::replay::ReplayModel {
+                roundview::replay::ReplayModel {
                     name: &short[1],
                     predictor: &b,
                 },
@@ -248,8 +248,9 @@ pub(crate) fn run_triage(
     let started = Instant::now();
     let bar = super::progress_bar(progress, "triaging");
     let mut report_progress = super::report_to(&bar);
-    let report = crate::triage::triage(inputs, predictor, options, output, &mut report_progress)
-        .context("triage failed")?;
+    let report =
+        roundview::triage::triage(inputs, predictor, options, output, &mut report_progress)
+            .context("triage failed")?;
     if let Some(bar) = &bar {
         bar.finish_and_clear();
     }

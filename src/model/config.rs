@@ -6,27 +6,41 @@ use serde::{Deserialize, Serialize};
 use crate::config::MethodConfig;
 
 /// The paper's trained variants.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub enum Variant {
     /// x, y in; the decoder regresses a bivariate Gaussian future directly.
     #[serde(rename = "2d")]
-    #[value(name = "2d")]
     TwoD,
     /// x, y, heading in; a trivariate Gaussian future.
     #[serde(rename = "3d")]
-    #[value(name = "3d")]
     ThreeD,
     /// 3D with the decoder conditioned on the maneuvers.
     #[serde(rename = "3d-m")]
-    #[value(name = "3d-m")]
     ThreeDM,
     /// 3D-M predicting residuals to the 24 anchors.
     #[serde(rename = "3d-a")]
-    #[value(name = "3d-a")]
     ThreeDA,
 }
 
 impl Variant {
+    /// Every variant, in the paper's order.
+    pub const ALL: [Variant; 4] = [
+        Variant::TwoD,
+        Variant::ThreeD,
+        Variant::ThreeDM,
+        Variant::ThreeDA,
+    ];
+
+    /// How the command line and the model directories spell it (`2d`, `3d`, `3d-m`, `3d-a`).
+    pub fn cli_name(self) -> &'static str {
+        match self {
+            Variant::TwoD => "2d",
+            Variant::ThreeD => "3d",
+            Variant::ThreeDM => "3d-m",
+            Variant::ThreeDA => "3d-a",
+        }
+    }
+
     /// The paper's name.
     pub fn name(self) -> &'static str {
         match self {
@@ -91,7 +105,7 @@ impl Default for ModelConfig {
 }
 
 /// Which figure of the validation split picks the epoch a training run keeps.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum KeepBy {
     /// The validation loss of the last phase (METHOD.md): the NLL plus the maneuver
@@ -101,6 +115,19 @@ pub enum KeepBy {
     /// The RMSE of the mixture mean (the mean, for one mode) at the last future step: the
     /// figure the paper ranks the variants by.
     ValidationRmse,
+}
+
+impl KeepBy {
+    /// Both rules.
+    pub const ALL: [KeepBy; 2] = [KeepBy::ValidationLoss, KeepBy::ValidationRmse];
+
+    /// How the command line spells it.
+    pub fn cli_name(self) -> &'static str {
+        match self {
+            KeepBy::ValidationLoss => "validation-loss",
+            KeepBy::ValidationRmse => "validation-rmse",
+        }
+    }
 }
 
 /// The training schedule (METHOD.md).

@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 use crate::dataset::{SampleSet, wrap_angle};
 
 /// A physics baseline.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Baseline {
     /// Constant velocity.
@@ -16,6 +16,17 @@ pub enum Baseline {
 }
 
 impl Baseline {
+    /// Both baselines.
+    pub const ALL: [Baseline; 2] = [Baseline::Cv, Baseline::Ctrv];
+
+    /// How the command line spells it (`cv`, `ctrv`).
+    pub fn cli_name(self) -> &'static str {
+        match self {
+            Baseline::Cv => "cv",
+            Baseline::Ctrv => "ctrv",
+        }
+    }
+
     /// A short name for tables.
     pub fn name(self) -> &'static str {
         match self {

@@ -270,7 +270,6 @@ fn seed_weights(varmap: &VarMap, seed: u64) -> candle_core::Result<()> {
 impl Predictor {
     /// A fresh predictor with seeded weights.
     pub fn new(config: PredictorConfig, anchors: Option<Anchors>) -> Result<Predictor, ModelError> {
-        crate::keep_freed_pages();
         let device = Device::Cpu;
         let varmap = VarMap::new();
         let vb = VarBuilder::from_varmap(&varmap, DType::F32, &device);

@@ -5,38 +5,61 @@ use crate::replay::CaseRecord;
 use crate::round::AgentClass;
 
 /// A per-case metric to rank by.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Metric {
     /// Displacement at exactly 4 s (cases whose future ends earlier rank last).
-    #[value(name = "fde-4s")]
     Fde4s,
     /// Displacement at the last step the truth has.
     Fde,
     /// Average displacement.
     Ade,
     /// Displacement at exactly 1 s.
-    #[value(name = "rmse-1s")]
     Rmse1s,
     /// Displacement at exactly 2 s.
-    #[value(name = "rmse-2s")]
     Rmse2s,
     /// Displacement at exactly 3 s.
-    #[value(name = "rmse-3s")]
     Rmse3s,
     /// minADE over the modes.
-    #[value(name = "min-ade")]
     MinAde,
     /// minFDE over the modes.
-    #[value(name = "min-fde")]
     MinFde,
     /// Mixture negative log-likelihood.
     Nll,
     /// FDE minus the baseline's FDE: where the predictor loses most against physics.
-    #[value(name = "vs-baseline")]
     VsBaseline,
 }
 
 impl Metric {
+    /// Every metric.
+    pub const ALL: [Metric; 10] = [
+        Metric::Fde4s,
+        Metric::Fde,
+        Metric::Ade,
+        Metric::Rmse1s,
+        Metric::Rmse2s,
+        Metric::Rmse3s,
+        Metric::MinAde,
+        Metric::MinFde,
+        Metric::Nll,
+        Metric::VsBaseline,
+    ];
+
+    /// How the command line spells it (`fde-4s`, `min-fde`, ...).
+    pub fn cli_name(self) -> &'static str {
+        match self {
+            Metric::Fde4s => "fde-4s",
+            Metric::Fde => "fde",
+            Metric::Ade => "ade",
+            Metric::Rmse1s => "rmse-1s",
+            Metric::Rmse2s => "rmse-2s",
+            Metric::Rmse3s => "rmse-3s",
+            Metric::MinAde => "min-ade",
+            Metric::MinFde => "min-fde",
+            Metric::Nll => "nll",
+            Metric::VsBaseline => "vs-baseline",
+        }
+    }
+
     /// The metric's value for a case (NaN where it is undefined).
     pub fn of(self, case: &CaseRecord) -> f64 {
         let e = &case.errors;

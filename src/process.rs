@@ -1,0 +1,123 @@
+//! Process-wide policy for a binary that runs the predictor: its worker threads and their
+//! pinning, and keeping the pages the allocator frees. The library applies none of it by
+//! itself: `roundview`'s `main` (and the benchmarks) call these at their start, together with
+//! installing mimalloc as the global allocator, which [`keep_freed_pages`] configures.
+
+/// mimalloc's `purge_delay` option (the index of `mi_option_purge_delay` in mimalloc 3's
+/// `mimalloc.h`; libmimalloc-sys names no constant for it).
+const MI_OPTION_PURGE_DELAY: libmimalloc_sys::mi_option_t = 15;
+
+/// Keeps the pages the allocator frees instead of handing them back to the kernel after
+/// 10 ms: the predictor allocates and frees tensors of several megabytes every step, and fresh
+/// pages cost page faults and zeroing every time (10-25 % of a training step). Process wide
+/// and idempotent; the resident memory stays at its peak instead.
+pub fn keep_freed_pages() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        // SAFETY: mi_option_set only stores an integer option of the allocator; -1 disables
+        // purging, a documented value.
+        unsafe { libmimalloc_sys::mi_option_set(MI_OPTION_PURGE_DELAY, -1) };
+    });
+}
+
+/// Fixes the worker counts candle reads and pins rayon's workers. Unless
+/// `RAYON_NUM_THREADS` is set, candle asks the operating system for the processor count at
+/// each matrix product (reading /proc and sysfs: a few percent of a training step); this sets
+/// the variable once to the count candle would find (the physical cores), which rayon's
+/// global pool then uses as well (instead of every logical processor). Unless
+/// `CANDLE_NUM_THREADS` is set, it also sets that to 1: candle then runs its large
+/// element-wise operations on the calling thread instead of in its own pool of spinning
+/// workers, which competed for the cores with rayon's workers (the fused recurrences and
+/// gemm): 20 to 30 % of a training step on two cores.
+///
+/// When the pool has one worker per processor the process may run on (the whole machine,
+/// or the whole set `taskset` or a cgroup allows), worker k is pinned to the k-th of them:
+/// the fused recurrences hand every step's rows to the same workers, and a worker that the
+/// kernel moved to the other core found its rows' gates and states in the wrong cache (10 to
+/// 25 % of a training step on two cores). A pool of fewer workers, as when several
+/// processes share the machine (`RAYON_NUM_THREADS=1` each), is not pinned, and
+/// `ROUNDVIEW_PIN_THREADS=0` turns pinning off.
+///
+/// # Safety
+/// Changes the process environment: call it before any other thread exists (at the start
+/// of `main`), as `std::env::set_var` requires.
+pub unsafe fn pin_thread_count() {
+    if std::env::var_os("RAYON_NUM_THREADS").is_none() {
+        let threads = candle_core::utils::get_num_threads();
+        // SAFETY: the caller guarantees that no other thread runs yet.
+        unsafe { std::env::set_var("RAYON_NUM_THREADS", threads.to_string()) };
+    }
+    if std::env::var_os("CANDLE_NUM_THREADS").is_none() {
+        // SAFETY: as above.
+        unsafe { std::env::set_var("CANDLE_NUM_THREADS", "1") };
+    }
+    let threads = candle_core::utils::get_num_threads();
+    let cpus = affinity::allowed_cpus();
+    let wanted = std::env::var("ROUNDVIEW_PIN_THREADS").map_or(true, |v| v != "0");
+    if wanted && threads > 1 && threads == cpus.len() {
+        // If the global pool already exists (a library user built it), it stays as it is.
+        let _ = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .start_handler(move |k| affinity::pin_current_thread(cpus[k % cpus.len()]))
+            .build_global();
+    }
+}
+
+/// Processor affinity of threads (Linux; elsewhere nothing is pinned).
+mod affinity {
+    /// The processors this process may run on, in order.
+    #[cfg(target_os = "linux")]
+    pub fn allowed_cpus() -> Vec<usize> {
+        // SAFETY: sched_getaffinity writes at most the size passed into the zeroed set.
+        unsafe {
+            let mut set: libc::cpu_set_t = std::mem::zeroed();
+            if libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) != 0 {
+                return Vec::new();
+            }
+            (0..libc::CPU_SETSIZE as usize)
+                .filter(|&cpu| libc::CPU_ISSET(cpu, &set))
+                .collect()
+        }
+    }
+
+    /// Pins the calling thread to processor `cpu` (if that fails, it stays unpinned).
+    #[cfg(target_os = "linux")]
+    pub fn pin_current_thread(cpu: usize) {
+        // SAFETY: a zeroed set with one processor in it, of the size passed; pid 0 is the
+        // calling thread.
+        unsafe {
+            let mut set: libc::cpu_set_t = std::mem::zeroed();
+            libc::CPU_SET(cpu, &mut set);
+            libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
+        }
+    }
+
+    #[cfg(not(target_os = "linux"))]
+    pub fn allowed_cpus() -> Vec<usize> {
+        Vec::new()
+    }
+
+    #[cfg(not(target_os = "linux"))]
+    pub fn pin_current_thread(_cpu: usize) {}
+}
+
+#[cfg(all(test, target_os = "linux"))]
+mod tests {
+    use super::affinity;
+
+    #[test]
+    fn a_pinned_thread_runs_on_the_one_processor_it_was_given() {
+        let cpus = affinity::allowed_cpus();
+        assert!(!cpus.is_empty());
+        assert!(cpus.windows(2).all(|w| w[0] < w[1]));
+        let last = *cpus.last().unwrap();
+        // In a thread of its own, so that the test's thread keeps its affinity.
+        let seen = std::thread::spawn(move || {
+            affinity::pin_current_thread(last);
+            affinity::allowed_cpus()
+        })
+        .join()
+        .unwrap();
+        assert_eq!(seen, vec![last]);
+    }
+}
