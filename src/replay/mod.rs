@@ -6,6 +6,8 @@
 mod case;
 mod draw;
 mod foxglove;
+mod models;
+mod report;
 mod video;
 mod window;
 
@@ -18,11 +20,14 @@ pub use case::CaseRecord;
 pub(crate) use case::{Context, Measure};
 pub(crate) use draw::{Drawing, log_road_users, mean_pen, model_color};
 pub use foxglove::{MODES_TOPIC, REPLAY_RECORD, RMSE_TOPIC};
+use models::recording_id;
+pub use models::{MAX_MODELS, ReplayModel, check_models};
+use report::{WorstCase, WorstPaths, report_markdown};
 pub(crate) use window::{HISTORY_MARGIN_FRAMES, TrackLabels};
 
 use crate::bag::{Bag, BagError};
 use crate::dataset::SampleSet;
-use crate::metrics::{Figures, table};
+use crate::metrics::Figures;
 use crate::model::{Baseline, ModelError, Prediction, Predictor};
 use crate::round::Recording;
 use crate::site::Site;
@@ -277,103 +282,6 @@ pub(crate) fn measure_into(
             Ok(())
         },
     )
-}
-
-/// The recording id of a replay: made from the input recording, the models and the
-/// options, so that two replays opened together never merge (`replay-02-3d-a-<hash>`), and
-/// the same replay always gets the same one.
-fn recording_id(
-    meta: &crate::round::RecordingMeta,
-    models: &[ReplayModel],
-    options: &ReplayOptions,
-    frames: (u32, u32),
-) -> Result<String, ReplayError> {
-    let mut hash = crate::model::Fnv::default();
-    let fields = crate::round::recording_meta_fields(meta);
-    for (name, value) in &fields {
-        hash.write(name.as_bytes());
-        hash.write(value.as_bytes());
-    }
-    for model in models {
-        hash.write(&model.predictor.fingerprint()?.to_le_bytes());
-        if models.len() > 1 {
-            hash.write(model.name.as_bytes());
-        }
-    }
-    hash.write(
-        format!(
-            "{frames:?} {:?} {} {} {}",
-            options.tracks,
-            options.modes,
-            options.rate_frames,
-            options.baseline.name()
-        )
-        .as_bytes(),
-    );
-    let variants: Vec<String> = models
-        .iter()
-        .map(|m| m.predictor.config.variant.name().to_lowercase())
-        .collect();
-    Ok(format!(
-        "replay-{:02}-{}-{:016x}",
-        meta.recording_id,
-        variants.join("+"),
-        hash.0
-    ))
-}
-
-/// The most models one replay draws side by side.
-pub const MAX_MODELS: usize = 4;
-
-/// A model a replay draws: its predictor and its name (its entity tree
-/// `world/predictions/<name>`, its view, and beside other models its figure rows).
-#[derive(Clone, Copy)]
-pub struct ReplayModel<'a> {
-    /// The name (the model directory's name, as the command line gives it).
-    pub name: &'a str,
-    /// The predictor.
-    pub predictor: &'a Predictor,
-}
-
-/// Checks that `models` can be replayed together: one to [`MAX_MODELS`], distinct names,
-/// one location and one sample convention (the samples are made once for all).
-pub fn check_models(models: &[ReplayModel]) -> Result<(), ReplayError> {
-    let Some(first) = models.first() else {
-        return Err(ReplayError::Options("a replay needs a model".to_string()));
-    };
-    if models.len() > MAX_MODELS {
-        return Err(ReplayError::Options(format!(
-            "{} models given: a replay draws at most {MAX_MODELS} side by side",
-            models.len()
-        )));
-    }
-    for (k, model) in models.iter().enumerate().skip(1) {
-        if models[..k].iter().any(|m| m.name == model.name) {
-            return Err(ReplayError::Options(format!(
-                "two models are named {}: give models with distinct directory names",
-                model.name
-            )));
-        }
-        let (a, b) = (&first.predictor.config, &model.predictor.config);
-        if a.location_id != b.location_id {
-            return Err(ReplayError::Options(format!(
-                "the model {} is for {}, but {} is for {}: replay models of one location together",
-                model.name,
-                crate::round::location_label(b.location_id),
-                first.name,
-                crate::round::location_label(a.location_id)
-            )));
-        }
-        if a.method != b.method {
-            return Err(ReplayError::Options(format!(
-                "the model {} makes its samples with other conventions than {} (method: {}): replay models of one method together",
-                model.name,
-                first.name,
-                crate::config::differences(&a.method, &b.method).join(", ")
-            )));
-        }
-    }
-    Ok(())
 }
 
 /// Where a replay writes: a Rerun recording, a review MCAP for Foxglove, or both.
@@ -759,113 +667,4 @@ fn replay_into(
         figures,
         cases: Vec::new(),
     })
-}
-
-/// Worst cases listed in the replay's report.
-const REPORTED_WORST: usize = 10;
-
-/// One of the worst cases by FDE, with its mixture mean and truth in the site frame.
-struct WorstCase {
-    /// Its place among the replay's predictions (earlier first among equal FDEs).
-    index: usize,
-    case: CaseRecord,
-    paths: [Vec<[f64; 2]>; 2],
-}
-
-/// The worst cases by FDE, at most a few times [`REPORTED_WORST`] kept as the replay goes
-/// (every case would grow with the recording).
-#[derive(Default)]
-struct WorstPaths {
-    kept: Vec<WorstCase>,
-    offered: usize,
-}
-
-impl WorstPaths {
-    /// Offers the next case with its paths.
-    fn add(&mut self, case: &CaseRecord, paths: [Vec<[f64; 2]>; 2]) {
-        let index = self.offered;
-        self.offered += 1;
-        if !case.errors.fde_m.is_finite() {
-            return;
-        }
-        self.kept.push(WorstCase {
-            index,
-            case: case.clone(),
-            paths,
-        });
-        if self.kept.len() >= 4 * REPORTED_WORST {
-            self.trim();
-        }
-    }
-
-    /// Keeps the worst: by FDE, the earlier case first among equal ones.
-    fn trim(&mut self) {
-        self.kept.sort_by(|a, b| {
-            b.case
-                .errors
-                .fde_m
-                .total_cmp(&a.case.errors.fde_m)
-                .then(a.index.cmp(&b.index))
-        });
-        self.kept.truncate(REPORTED_WORST);
-    }
-
-    /// The worst, worst first.
-    fn into_sorted(mut self) -> Vec<WorstCase> {
-        self.trim();
-        self.kept
-    }
-}
-
-/// The replay's report: the figures, the parameters and each model's ten worst cases, each
-/// logged as its own entity at its time (its prediction and its truth) and linked from the
-/// table.
-fn report_markdown(
-    rec: &rerun::RecordingStream,
-    meta: &crate::round::RecordingMeta,
-    figures: &[Figures],
-    parameters: &str,
-    worst: &[(&str, Vec<WorstCase>)],
-) -> Result<String, ReplayError> {
-    let mut report_md = format!(
-        "# Replay of recording {:02}\n\n```\n{}```\n\n## Parameters\n\n```\n{parameters}\n```\n",
-        meta.recording_id,
-        table(figures)
-    );
-    for (model, cases) in worst {
-        let title = match worst.len() {
-            1 => String::new(),
-            _ => format!(", {model}"),
-        };
-        report_md.push_str(&format!(
-            "\n## Worst cases (FDE{title})\n\n| track | frame | time (s) | FDE (m) | baseline FDE (m) |\n|---|---|---|---|---|\n"
-        ));
-        for (rank, WorstCase { case, paths, .. }) in cases.iter().enumerate() {
-            let entity = viz::worst_entity(model, rank + 1);
-            viz::set_frame(rec, case.frame, meta.frame_rate_hz);
-            viz::log_paths(
-                rec,
-                &entity,
-                paths,
-                &[
-                    viz::color([255, 64, 64], 255),
-                    viz::color([20, 20, 20], 200),
-                ],
-                0.3,
-                Some(vec![
-                    format!("worst {}: track {} (prediction)", rank + 1, case.track_id),
-                    "truth".to_string(),
-                ]),
-            )?;
-            report_md.push_str(&format!(
-                "| [{}](recording://{entity}) | {} | {:.2} | {:.2} | {:.2} |\n",
-                case.track_id,
-                case.frame,
-                case.time_s,
-                case.errors.fde_m,
-                case.baseline_errors.fde_m
-            ));
-        }
-    }
-    Ok(report_md)
 }
