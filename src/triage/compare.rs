@@ -135,7 +135,22 @@ pub fn compare(
             .take(options.top)
             .collect();
         let order = [models[loser], models[1 - loser]];
-        super::worst::write(inputs, &order, &report.cases[loser], &top, options, &rrd)?;
+        let title = format!(
+            "The {} cases where {} loses most against {} ({}, one per track)",
+            top.len(),
+            models[loser].name,
+            models[1 - loser].name,
+            options.metric.name()
+        );
+        super::worst::write(
+            inputs,
+            &order,
+            &report.cases[loser],
+            &top,
+            options,
+            &title,
+            &rrd,
+        )?;
         files.push(rrd);
     }
     report.files = files;

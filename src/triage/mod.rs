@@ -304,7 +304,12 @@ pub fn triage(
         name: &name,
         predictor,
     }];
-    worst::write(inputs, &models, &cases, &worst, options, &rrd)?;
+    let title = format!(
+        "The {} worst cases ({})",
+        worst.len(),
+        options.metric.name()
+    );
+    worst::write(inputs, &models, &cases, &worst, options, &title, &rrd)?;
     files.push(rrd);
     if options.clips {
         files.extend(clips(inputs, models[0], &cases, &worst, options, out_dir)?);

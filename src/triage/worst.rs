@@ -76,13 +76,14 @@ fn case_title(rank: usize, c: &CaseRecord) -> String {
 }
 
 /// Writes the worst cases `worst` (indices into `cases`, the first model's) into `path`,
-/// each drawn with every one of `models`' predictions, side by side.
+/// each drawn with every one of `models`' predictions, side by side, listed under `title`.
 pub(crate) fn write(
     inputs: &[Input],
     models: &[ReplayModel],
     cases: &[CaseRecord],
     worst: &[usize],
     options: &TriageOptions,
+    title: &str,
     path: &Path,
 ) -> Result<(), TriageError> {
     let first = &inputs[0];
@@ -147,9 +148,7 @@ pub(crate) fn write(
                 viz::log_anchor_legend(&rec, &first.site, anchors)?;
             }
             let mut list = format!(
-                "# The {} worst cases ({})\n\nClick a case to select its marker; its span on the `review` timeline is given in s.\n\n| case | track | frame | FDE (m) | baseline (m) | true -> predicted | review (s) |\n|---|---|---|---|---|---|---|\n",
-                worst.len(),
-                options.metric.name()
+                "# {title}\n\nClick a case to select its marker; its span on the `review` timeline is given in s.\n\n| case | track | frame | FDE (m) | baseline (m) | true -> predicted | review (s) |\n|---|---|---|---|---|---|---|\n"
             );
             let mut labels: Vec<Option<TrackLabels>> = (0..inputs.len()).map(|_| None).collect();
             for (rank, &i) in worst.iter().enumerate() {
