@@ -9,11 +9,14 @@
 //! The same site, configuration and seed always give the same recording.
 
 mod config;
+mod measurement;
 mod path;
 mod routes;
 mod traffic;
 
-pub use config::{ClassShares, IdmConfig, SynthConfig};
+pub use config::{
+    ClassShares, DriverSpread, IdmConfig, MeasurementNoise, RecordingVariation, SynthConfig,
+};
 pub use path::{Path, Pose};
 pub use routes::{Network, Route, Turn};
 
@@ -59,6 +62,8 @@ pub fn simulate(site: &Site, config: &SynthConfig) -> Result<Recording, SynthErr
     config
         .validate(site.arms.len())
         .map_err(SynthError::Config)?;
+    let varied = config.for_recording();
+    let config = &varied;
     let network = Network::new(site, config.upstream_m);
     if network.routes.is_empty() {
         return Err(SynthError::NoRoutes(site.name.clone()));
@@ -73,6 +78,12 @@ pub fn simulate(site: &Site, config: &SynthConfig) -> Result<Recording, SynthErr
             vehicles: g.vehicles,
             seconds: config.gridlock_s,
         })?;
+    measurement::measure(
+        &mut simulation.tracks,
+        &config.measurement,
+        config.frame_rate_hz,
+        config.seed,
+    );
 
     let mut tracks = Tracks::default();
     let mut tracks_meta = Vec::new();

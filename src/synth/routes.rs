@@ -172,8 +172,7 @@ impl Network {
                 let choices: &[(bool, bool)] = match turn {
                     // (use the left entry lane, circulate on the inner lane)
                     Turn::Right => &[(false, false)],
-                    Turn::Straight => &[(true, true), (false, false)],
-                    Turn::Left | Turn::UTurn => &[(true, true)],
+                    Turn::Straight | Turn::Left | Turn::UTurn => &[(true, true), (false, false)],
                 };
                 for &(use_left, inner) in choices {
                     let entry = if use_left { left } else { right };

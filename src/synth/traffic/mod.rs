@@ -72,6 +72,10 @@ struct Driver {
     headway_s: f64,
     jam_m: f64,
     critical_gap_s: f64,
+    /// Lag between the driver's command and the vehicle's acceleration in s.
+    response_time_s: f64,
+    /// Waiting time after which the driver accepts shorter gaps in s.
+    patience_s: f64,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -125,6 +129,9 @@ pub(crate) struct Simulation<'a> {
     pub(crate) tracks: Vec<TrackLog>,
     /// How long every vehicle in the ring has stood still, in s.
     ring_still_s: f64,
+    /// The lanes' sideways displacement field: (amplitude m, wavenumbers x and y per m,
+    /// phase) per component.
+    lane_field: [(f64, f64, f64, f64); 2],
 }
 
 /// Every vehicle in the ring stood still for the configured time: the traffic gridlocked.
@@ -148,6 +155,23 @@ fn exponential(rng: &mut ChaCha8Rng, rate_per_s: f64) -> f64 {
     Exp::new(rate_per_s).map_or(f64::INFINITY, |d| d.sample(rng))
 }
 
+/// Two plane waves of wavelengths 60 to 150 m in random directions whose amplitudes sum to
+/// `amplitude_m`, from their own random stream of `seed` (the traffic's draws do not move).
+fn lane_field(amplitude_m: f64, seed: u64) -> [(f64, f64, f64, f64); 2] {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x6c61_6e65_7368_6966);
+    [0.6, 0.4].map(|share| {
+        let wavelength_m = 60.0 + 90.0 * rng.random::<f64>();
+        let direction = std::f64::consts::TAU * rng.random::<f64>();
+        let k = std::f64::consts::TAU / wavelength_m;
+        (
+            amplitude_m * share,
+            k * direction.cos(),
+            k * direction.sin(),
+            std::f64::consts::TAU * rng.random::<f64>(),
+        )
+    })
+}
+
 fn wrap_deg(a: f64) -> f64 {
     a.rem_euclid(360.0)
 }
@@ -163,6 +187,7 @@ impl<'a> Simulation<'a> {
             .collect();
         let next_pedestrian_s = start + exponential(&mut rng, cfg.pedestrians_per_h / 3600.0);
         let next_bicycle_s = start + exponential(&mut rng, cfg.bicycles_per_h / 3600.0);
+        let lane_field = lane_field(cfg.lane_perturbation_m, cfg.seed);
         Simulation {
             site,
             net,
@@ -175,7 +200,27 @@ impl<'a> Simulation<'a> {
             next_bicycle_s,
             tracks: Vec::new(),
             ring_still_s: 0.0,
+            lane_field,
         }
+    }
+
+    /// The lanes' sideways displacement at (x, y), in m.
+    fn lane_displacement_m(&self, x_m: f64, y_m: f64) -> f64 {
+        self.lane_field
+            .iter()
+            .map(|(a, kx, ky, phase)| a * (kx * x_m + ky * y_m + phase).sin())
+            .sum()
+    }
+
+    /// How fast that displacement changes for a road user at (x, y) moving at `v_mps` along
+    /// `heading_rad`: its gradient along the motion, in m/s.
+    fn lane_displacement_rate_mps(&self, x_m: f64, y_m: f64, heading_rad: f64, v_mps: f64) -> f64 {
+        let (s, c) = heading_rad.sin_cos();
+        self.lane_field
+            .iter()
+            .map(|(a, kx, ky, phase)| a * (kx * x_m + ky * y_m + phase).cos() * (kx * c + ky * s))
+            .sum::<f64>()
+            * v_mps
     }
 
     fn path(&self, kind: Kind) -> &'a Path {

@@ -31,7 +31,8 @@ impl<'a> Simulation<'a> {
                 .iter()
                 .map(|(a, k, p)| a * k * (k * agent.s_m + p).cos())
                 .sum::<f64>()
-                * v;
+                * v
+                + self.lane_displacement_rate_mps(x, y, heading, v);
             let a_lon = agent.a_mps2;
             let a_lat = v * v * pose.curvature_per_m;
             let (s, c) = heading.sin_cos();

@@ -23,6 +23,7 @@ impl<'a> Simulation<'a> {
     pub(super) fn position_on(&self, path: &Path, agent: &Agent, s_m: f64) -> (f64, f64, f64) {
         let pose = path.body_pose(s_m, self.half_wheelbase_m(agent));
         let offset = agent.lateral_offset_m
+            + self.lane_displacement_m(pose.x_m, pose.y_m)
             + agent
                 .wander
                 .iter()

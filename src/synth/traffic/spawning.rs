@@ -96,7 +96,11 @@ impl<'a> Simulation<'a> {
         {
             bypass[0]
         } else if ring.len() > 1 {
-            let left_lane = self.rng.random::<f64>() < cfg.straight_left_lane_share && !bicycle;
+            let inner_share = match turn {
+                Turn::Straight => cfg.straight_left_lane_share,
+                _ => 1.0 - cfg.outer_lane_turn_share,
+            };
+            let left_lane = self.rng.random::<f64>() < inner_share && !bicycle;
             *ring
                 .iter()
                 .find(|&&r| routes[r].inner_lane == left_lane)
@@ -114,31 +118,39 @@ impl<'a> Simulation<'a> {
             _ => (1.0, 1.0, 1.0),
         };
         let idm = &cfg.idm;
+        let spread = &cfg.drivers;
         let critical = LogNormal::new(cfg.critical_gap_s.ln(), cfg.critical_gap_sigma)
             .map_or(cfg.critical_gap_s, |d| d.sample(&mut self.rng));
+        let rng = &mut self.rng;
         let driver_without_speeds = Driver {
             v_approach: 0.0,
             v_ring: 0.0,
             a_lat: 0.0,
-            a_max: (idm.max_acceleration_mps2 * accel_factor * normal(&mut self.rng, 1.0, 0.12))
-                .max(0.4),
-            b_comf: (idm.comfortable_deceleration_mps2 * normal(&mut self.rng, 1.0, 0.1)).max(0.8),
-            headway_s: (idm.time_headway_s * normal(&mut self.rng, 1.0, 0.15)).max(0.6),
+            a_max: (idm.max_acceleration_mps2
+                * accel_factor
+                * normal(rng, 1.0, spread.max_acceleration_cv))
+            .max(0.4),
+            b_comf: (idm.comfortable_deceleration_mps2
+                * normal(rng, 1.0, spread.comfortable_deceleration_cv))
+            .max(0.8),
+            headway_s: (idm.time_headway_s * normal(rng, 1.0, spread.time_headway_cv)).max(0.6),
             jam_m: idm.jam_distance_m,
             critical_gap_s: critical * gap_factor,
+            response_time_s: (idm.response_time_s * normal(rng, 1.0, spread.response_time_cv))
+                .clamp(0.5 * idm.response_time_s, 2.5 * idm.response_time_s),
+            patience_s: normal(rng, cfg.patience_s, spread.patience_sd_s).max(2.0),
         };
         let (v_approach, v_ring, a_lat) = if bicycle {
-            let v = normal(&mut self.rng, 5.0, 0.7).clamp(3.0, 7.0);
+            let v = normal(rng, 5.0, 0.7).clamp(3.0, 7.0);
             (v, v, 2.0)
         } else {
-            let v = normal(
-                &mut self.rng,
-                cfg.approach_speed_mps,
-                cfg.approach_speed_sd_mps,
-            ) * speed_factor;
-            let ring = normal(&mut self.rng, cfg.ring_speed_mps, 0.6) * speed_factor;
-            let lat = normal(&mut self.rng, cfg.lateral_acceleration_mps2, 0.3)
-                * if heavy { 0.75 } else { 1.0 };
+            let v = normal(rng, cfg.approach_speed_mps, cfg.approach_speed_sd_mps) * speed_factor;
+            let ring = normal(rng, cfg.ring_speed_mps, spread.ring_speed_sd_mps) * speed_factor;
+            let lat = normal(
+                rng,
+                cfg.lateral_acceleration_mps2,
+                spread.lateral_acceleration_sd_mps2,
+            ) * if heavy { 0.75 } else { 1.0 };
             (v.max(8.0), ring.max(5.0), lat.clamp(1.2, 3.5))
         };
         let driver = Driver {
@@ -224,6 +236,8 @@ impl<'a> Simulation<'a> {
                 headway_s: 0.8,
                 jam_m: 0.4,
                 critical_gap_s: normal(&mut self.rng, 4.0, 0.6).max(2.5),
+                response_time_s: self.cfg.idm.response_time_s,
+                patience_s: self.cfg.patience_s,
             },
             desired_mps: vec![speed; n],
             s_m: 0.0,

@@ -126,8 +126,8 @@ impl<'a> Simulation<'a> {
             agent.kind = Kind::Vehicle { route };
             agent.desired_mps = desired;
         }
-        let tau = self.cfg.idm.response_time_s;
         for (i, agent) in self.agents.iter_mut().enumerate() {
+            let tau = agent.driver.response_time_s;
             let command = accelerations[i];
             agent.committed = commits[i];
             if agent.class == AgentClass::Pedestrian {

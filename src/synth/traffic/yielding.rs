@@ -7,8 +7,10 @@ impl<'a> Simulation<'a> {
     pub(super) fn gap_acceptable(&self, me: &Agent, route: usize) -> bool {
         let r = &self.net.routes[route];
         let ring = &self.site.ring;
-        let impatience = (me.waiting_s - self.cfg.patience_s).max(0.0);
-        let critical = me.driver.critical_gap_s * (1.0 - 0.03 * impatience).max(0.55);
+        let spread = &self.cfg.drivers;
+        let impatience = (me.waiting_s - me.driver.patience_s).max(0.0);
+        let critical = me.driver.critical_gap_s
+            * (1.0 - spread.impatience_per_s * impatience).max(spread.min_gap_share);
         // How long this driver needs to reach the lane it joins, accelerating from now.
         let to_conflict_m = (r.conflict_s_m - me.s_m).max(0.0);
         let a = me.driver.a_max;
