@@ -115,23 +115,6 @@ impl Default for DriverSpread {
     }
 }
 
-impl DriverSpread {
-    /// The spreads of the earlier simulator (before domain randomisation): drivers alike.
-    pub fn narrow() -> Self {
-        DriverSpread {
-            max_acceleration_cv: 0.12,
-            comfortable_deceleration_cv: 0.1,
-            time_headway_cv: 0.15,
-            response_time_cv: 0.0,
-            ring_speed_sd_mps: 0.6,
-            lateral_acceleration_sd_mps2: 0.3,
-            patience_sd_s: 0.0,
-            impatience_per_s: 0.03,
-            min_gap_share: 0.55,
-        }
-    }
-}
-
 /// How recordings differ from one another: once per recording, from its seed, the flows,
 /// the turn shares, the speeds, the gaps and the lane habits are drawn around the configured
 /// values (a different day, hour and population of drivers at the same roundabout). Zero

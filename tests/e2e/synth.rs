@@ -106,7 +106,7 @@ fn bad_synth_arguments_are_clear_errors() {
 
 #[test]
 fn a_gridlocked_simulation_exits_with_an_error_and_writes_nothing() {
-    // Seed 1001 locks up when drivers stop at the yield line even where a long body turning
+    // Seed 1002 locks up when drivers stop at the yield line even where a long body turning
     // in stands in the ring, and leave a long vehicle turning out of an exit no room to
     // spare.
     let dir = tempfile::tempdir().unwrap();
@@ -122,7 +122,7 @@ fn a_gridlocked_simulation_exits_with_an_error_and_writes_nothing() {
         "--config",
         config.to_str().unwrap(),
         "--seed",
-        "1001",
+        "1002",
         "--minutes",
         "7",
         "--recording-id",
@@ -131,7 +131,7 @@ fn a_gridlocked_simulation_exits_with_an_error_and_writes_nothing() {
         out.to_str().unwrap(),
     ]);
     assert!(
-        stderr.contains("gridlocked") && stderr.contains("seed 1001"),
+        stderr.contains("gridlocked") && stderr.contains("seed 1002"),
         "{stderr}"
     );
     assert!(!out.join("data").join("23_tracks.csv").exists());

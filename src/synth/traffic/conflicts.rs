@@ -115,7 +115,10 @@ impl<'a> Simulation<'a> {
             }
             let other_pose = self.body_pose(other);
             let (dx, dy) = (other_pose.x_m - pose.x_m, other_pose.y_m - pose.y_m);
-            let forward = dx * hc + dy * hs;
+            // The other's centre may lie behind me while its body reaches ahead: a long
+            // vehicle standing at an entry beside an exit lane, its tail on the chord of the
+            // turn, is in the way of a car leaving past it.
+            let forward = dx * hc + dy * hs + other.length_m / 2.0;
             if forward <= -behind_m || dx.hypot(dy) > range_m + 10.0 {
                 continue;
             }
