@@ -6,10 +6,10 @@ use anyhow::Context;
 use clap::Args;
 
 use super::inputs;
-use roundview::dataset::Split;
+use roundview::dataset::{SampleSet, Split};
 use roundview::metrics::{
     Figures, comparison_table, evaluate_baseline_per_sample, evaluate_model_per_sample,
-    paired_bootstrap, table,
+    generalisation_table, paired_bootstrap, table,
 };
 use roundview::model::{Baseline, Predictor};
 use roundview::round::RecordingIds;
@@ -55,6 +55,19 @@ pub struct EvalArgs {
     /// calibrate`): the deviations as the networks give them.
     #[arg(long)]
     pub no_calibration: bool,
+    /// An out-of-distribution dataset (e.g. from tools/make_ood_sets.sh): every sample of it
+    /// is evaluated with the same models (at most --max-samples, evenly spaced), and its
+    /// figures are reported beside those of DATA's split, with the gap between them. The
+    /// JSON then holds both tables.
+    #[arg(long, value_name = "DIR")]
+    pub ood_data: Option<PathBuf>,
+}
+
+/// The figures of both sets, as `--json` writes them with `--ood-data`.
+#[derive(Debug, serde::Serialize)]
+struct Generalisation<'a> {
+    in_distribution: &'a [Figures],
+    out_of_distribution: &'a [Figures],
 }
 
 /// A split on the command line.
@@ -141,17 +154,84 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     if !pairs.is_empty() && args.resamples == 0 {
         anyhow::bail!("--resamples 0: the bootstrap of --compare needs at least one resample");
     }
-    let step_s = method.step_s();
+    let options = Options {
+        heads: args.heads,
+        pairs: &pairs,
+        resamples: args.resamples,
+    };
+    let (rows, comparisons) = evaluate_set(&predictors, &set, &indices, &options)?;
+    let Some(ood_dir) = &args.ood_data else {
+        args.json.emit(&rows)?;
+        if !args.json.text() {
+            return Ok(());
+        }
+        return super::print(&format!(
+            "{} {split_name} samples\n{}{comparisons}",
+            indices.len(),
+            table(&rows)
+        ));
+    };
+    let found = inputs::find(std::slice::from_ref(ood_dir), None)?;
+    let recordings = inputs::at_location(
+        found,
+        location,
+        "the models are for another location",
+        false,
+    )?;
+    let ood_set = roundview::dataset::samples_of(&recordings, &site, method)
+        .with_context(|| format!("failed to read samples from {}", ood_dir.display()))?;
+    let ood_indices = roundview::dataset::evenly((0..ood_set.len()).collect(), args.max_samples);
+    if ood_indices.is_empty() {
+        anyhow::bail!("{}: no samples", ood_dir.display());
+    }
+    let (ood_rows, ood_comparisons) = evaluate_set(&predictors, &ood_set, &ood_indices, &options)?;
+    args.json.emit(&Generalisation {
+        in_distribution: &rows,
+        out_of_distribution: &ood_rows,
+    })?;
+    if !args.json.text() {
+        return Ok(());
+    }
+    super::print(&format!(
+        "in distribution: {} {split_name} samples of {}\n{}{comparisons}\n\
+         out of distribution: {} samples of {}\n{}{ood_comparisons}\n{}",
+        indices.len(),
+        args.data.path().display(),
+        table(&rows),
+        ood_indices.len(),
+        ood_dir.display(),
+        table(&ood_rows),
+        generalisation_table(&rows, &ood_rows)
+    ))
+}
+
+/// What every evaluated set shares: the diagnostic rows and the bootstrap comparisons.
+struct Options<'a> {
+    heads: bool,
+    pairs: &'a [(String, String)],
+    resamples: usize,
+}
+
+/// The table's rows for `indices` of `set` (the models, then CV and CTRV) and the text of the
+/// paired bootstrap comparisons.
+fn evaluate_set(
+    predictors: &[Predictor],
+    set: &SampleSet,
+    indices: &[usize],
+    options: &Options,
+) -> anyhow::Result<(Vec<Figures>, String)> {
+    let step_s = predictors[0].config.method.step_s();
     let mut evaluated = Vec::new();
-    for predictor in &predictors {
+    for predictor in predictors {
         evaluated.extend(evaluate_model_per_sample(
-            predictor, &set, &indices, args.heads,
+            predictor,
+            set,
+            indices,
+            options.heads,
         )?);
     }
     for baseline in [Baseline::Cv, Baseline::Ctrv] {
-        evaluated.push(evaluate_baseline_per_sample(
-            &set, &indices, baseline, step_s,
-        ));
+        evaluated.push(evaluate_baseline_per_sample(set, indices, baseline, step_s));
     }
     let tracks: Vec<u64> = indices
         .iter()
@@ -165,7 +245,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         .collect::<std::collections::HashSet<_>>()
         .len();
     let mut comparisons = String::new();
-    for (a, b) in &pairs {
+    for (a, b) in options.pairs {
         let errors = |name: &str| {
             evaluated
                 .iter()
@@ -182,24 +262,18 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
                     )
                 })
         };
-        let differences = paired_bootstrap(errors(a)?, errors(b)?, &tracks, args.resamples, 0);
+        let differences = paired_bootstrap(errors(a)?, errors(b)?, &tracks, options.resamples, 0);
         comparisons.push('\n');
         comparisons.push_str(&comparison_table(
             a,
             b,
             distinct_tracks,
-            args.resamples,
+            options.resamples,
             &differences,
         ));
     }
-    let rows: Vec<Figures> = evaluated.into_iter().map(|(figures, _)| figures).collect();
-    args.json.emit(&rows)?;
-    if !args.json.text() {
-        return Ok(());
-    }
-    super::print(&format!(
-        "{} {split_name} samples\n{}{comparisons}",
-        indices.len(),
-        table(&rows)
+    Ok((
+        evaluated.into_iter().map(|(figures, _)| figures).collect(),
+        comparisons,
     ))
 }

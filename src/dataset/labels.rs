@@ -19,6 +19,11 @@ pub struct RowLabels {
     pub location: Vec<u8>,
     /// Acceleration class of each row.
     pub acceleration: Vec<AccelerationClass>,
+    /// For a row in a ring sector at an exit ([`Site::is_exit_sector`]), the frames until its
+    /// track leaves that sector, into the exit lane or on round: the boundary where routes
+    /// part, and the one its location class names. None for other rows, and where the track
+    /// is not seen leaving.
+    pub choice_lead_frames: Vec<Option<u32>>,
 }
 
 /// Labels every row of `recording` with the zones of `site`.
@@ -45,12 +50,36 @@ pub fn label_rows(recording: &Recording, site: &Site, config: &MethodConfig) -> 
         .iter()
         .map(|&a| AccelerationClass::of(a, config.acceleration_threshold_mps2))
         .collect();
+    let mut choice_lead_frames = vec![None; n];
+    for rows in &recording.track_rows {
+        let zones = &zone[rows.clone()];
+        for (offset, lead) in choice_leads(site, zones).into_iter().enumerate() {
+            choice_lead_frames[rows.start + offset] = lead;
+        }
+    }
     RowLabels {
         zone,
         kept,
         location,
         acceleration,
+        choice_lead_frames,
     }
+}
+
+/// For each row of one track (consecutive frames) in a ring sector at an exit, how many
+/// frames until the track leaves that sector; None elsewhere and after the last change.
+fn choice_leads(site: &Site, zones: &[Option<ZoneId>]) -> Vec<Option<u32>> {
+    let mut next_change: Option<usize> = None;
+    let mut leads = vec![None; zones.len()];
+    for i in (0..zones.len()).rev() {
+        if i + 1 < zones.len() && zones[i + 1] != zones[i] {
+            next_change = Some(i + 1);
+        }
+        if zones[i].is_some_and(|z| site.is_exit_sector(z)) {
+            leads[i] = next_change.map(|c| (c - i) as u32);
+        }
+    }
+    leads
 }
 
 /// The labels of one track as its rows arrive in frame order, without the track's other
@@ -147,6 +176,32 @@ mod tests {
             .map(|(_, c)| c)
             .collect();
         assert_eq!(classes, vec![1, 1, 2, 2, 2, 2, 2]);
+    }
+
+    #[test]
+    fn the_choice_lead_counts_frames_to_the_end_of_an_exit_sector() {
+        let site = Site::neuweiler();
+        // S entry (1) -> ring 106 (an entry's sector) -> 107 (the sector at exit 13) -> exit
+        // 13, then out of every zone: only the rows in 107 have a lead.
+        let zone = vec![
+            Some(1),
+            Some(106),
+            Some(107),
+            Some(107),
+            Some(13),
+            Some(13),
+            None,
+        ];
+        assert!(site.is_exit_sector(107) && !site.is_exit_sector(106));
+        assert_eq!(
+            choice_leads(&site, &zone),
+            vec![None, None, Some(2), Some(1), None, None, None]
+        );
+        // A track that is not seen leaving its exit sector has no lead.
+        assert_eq!(
+            choice_leads(&site, &[Some(106), Some(107)]),
+            vec![None, None]
+        );
     }
 
     #[test]

@@ -64,6 +64,10 @@ pub struct SampleSet {
     pub location: Vec<u8>,
     /// Acceleration class index 0..3.
     pub acceleration: Vec<u8>,
+    /// For an ego in a ring sector at an exit, the seconds from t until it leaves that sector
+    /// (into the exit lane or on round: where routes part); NaN for other samples. From the
+    /// recording the set was made from (a replay window's set sees only its window).
+    pub choice_lead_s: Vec<f32>,
     /// Where each sample comes from.
     pub meta: Vec<SampleMeta>,
 }
@@ -108,6 +112,7 @@ impl SampleSet {
         self.neighbour_pose.extend(other.neighbour_pose);
         self.location.extend(other.location);
         self.acceleration.extend(other.acceleration);
+        self.choice_lead_s.extend(other.choice_lead_s);
         self.meta.extend(other.meta);
     }
 
@@ -297,6 +302,10 @@ fn add_sample(
     set.neighbour_offsets.push(set.neighbour_pose.len() / 3);
     set.location.push(labels.location[row].saturating_sub(1));
     set.acceleration.push(labels.acceleration[row] as u8);
+    set.choice_lead_s
+        .push(labels.choice_lead_frames[row].map_or(f32::NAN, |f| {
+            (f64::from(f) / recording.meta.frame_rate_hz) as f32
+        }));
     set.meta.push(SampleMeta {
         recording_id: recording.meta.recording_id,
         track_id: track as u32,

@@ -5,6 +5,7 @@
 use serde::Serialize;
 
 use super::calibration::{Calibration, Coverage, SampleCalibration};
+use super::legibility::{Legibility, LegibilityBin};
 use super::{MISS_DISTANCE_M, PAPER_GROUPS};
 
 /// One row of the evaluation table.
@@ -42,6 +43,10 @@ pub struct Figures {
     /// Where the truths fall in the most probable mode's Gaussian; None for rows without
     /// predicted uncertainty.
     pub coverage: Option<Coverage>,
+    /// The location head's accuracy in the ring sectors at exits, per bin of time before
+    /// the vehicle leaves the sector (see [`super::legibility`]); None for rows without a
+    /// location head or without such samples.
+    pub legibility: Option<Vec<LegibilityBin>>,
 }
 
 /// A row of the table with its position errors at 1..4 s per sample, in the order of the
@@ -69,6 +74,7 @@ pub struct Accumulator {
     nll: f64,
     nll_samples: usize,
     location_hits: usize,
+    legibility: Legibility,
     acceleration_hits: usize,
     maneuver_samples: usize,
     brier_min_fde: f64,
@@ -131,6 +137,7 @@ impl Accumulator {
             nll: 0.0,
             nll_samples: 0,
             location_hits: 0,
+            legibility: Legibility::default(),
             acceleration_hits: 0,
             maneuver_samples: 0,
             brier_min_fde: 0.0,
@@ -273,6 +280,12 @@ impl Accumulator {
         self.maneuver_samples += 1;
     }
 
+    /// Adds whether the location head was right for a sample `choice_lead_s` before it
+    /// leaves its exit sector (NaN: not in one).
+    pub fn add_legibility(&mut self, location_right: bool, choice_lead_s: f64) {
+        self.legibility.add(choice_lead_s, location_right);
+    }
+
     /// The figures.
     pub fn figures(&self) -> Figures {
         let step_rmse = |sq: &[f64]| -> Vec<f64> {
@@ -323,6 +336,7 @@ impl Accumulator {
                 .as_ref()
                 .filter(|c| !c.is_empty())
                 .map(|c| c.coverage(self.step_s)),
+            legibility: (!self.legibility.is_empty()).then(|| self.legibility.bins()),
         }
     }
 }

@@ -104,6 +104,16 @@ impl ModelEvaluator {
         }
     }
 
+    /// Adds how legible the choice of the sample just added was: whether its location head
+    /// (`chosen`, from [`ModelEvaluator::add`]) named the true location `choice_lead_s` before
+    /// the vehicle leaves its exit sector (NaN: not in one).
+    pub fn add_choice_lead(&mut self, chosen: Option<Mode>, truth: Mode, choice_lead_s: f64) {
+        let Some(chosen) = chosen else { return };
+        for row in std::iter::once(&mut self.main).chain(self.map.as_mut()) {
+            row.add_legibility(chosen.location == truth.location, choice_lead_s);
+        }
+    }
+
     /// The main row's accumulator (the mixture mean).
     pub fn main(&self) -> &Accumulator {
         &self.main
@@ -280,7 +290,10 @@ fn evaluator_over(
         let prediction = predictor.predict(&batch)?;
         for (b, &i) in chunk.iter().enumerate() {
             let (truth, mask) = truth_of(set, i);
-            evaluator.add(&prediction, b, &truth, &mask, maneuver_of(set, i));
+            let maneuver = maneuver_of(set, i);
+            let sample = evaluator.add(&prediction, b, &truth, &mask, maneuver);
+            let lead = set.choice_lead_s.get(i).map_or(f64::NAN, |&s| f64::from(s));
+            evaluator.add_choice_lead(sample.chosen, maneuver, lead);
         }
     }
     Ok(evaluator)

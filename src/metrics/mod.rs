@@ -15,6 +15,7 @@ pub mod accumulator;
 mod bootstrap;
 pub mod calibration;
 pub mod evaluate;
+pub mod legibility;
 pub mod mixture;
 mod table;
 
@@ -28,7 +29,7 @@ pub use evaluate::{
 pub use mixture::{
     brier_min_fde, gaussian_terms, mixture_nll, mode_terms, sample_calibration, scaled_step_nll,
 };
-pub use table::table;
+pub use table::{generalisation_table, table};
 
 /// Step groups of the paper's 1/2/3/4 s figures (1-based, inclusive).
 pub const PAPER_GROUPS: [(usize, usize); 4] = [(1, 6), (7, 12), (13, 18), (19, 25)];

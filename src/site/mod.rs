@@ -465,6 +465,18 @@ impl Site {
             .map(|c| c.class)
     }
 
+    /// Whether a zone is a ring sector at an exit: its location class holds an exit lane, so
+    /// a vehicle in it either leaves there or goes on round (where routes part).
+    pub fn is_exit_sector(&self, zone: ZoneId) -> bool {
+        self.zone_kind(zone) == Some(ZoneKind::Ring)
+            && self.location_classes.iter().any(|c| {
+                c.zones.contains(&zone)
+                    && c.zones
+                        .iter()
+                        .any(|&z| self.zone_kind(z) == Some(ZoneKind::Exit))
+            })
+    }
+
     /// The arm whose entry or exit lane is this zone.
     pub fn arm_of_lane(&self, zone: ZoneId) -> Option<&Arm> {
         self.arms

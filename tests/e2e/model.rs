@@ -313,3 +313,90 @@ fn calibrate_fits_a_scale_per_step_that_eval_applies_and_can_leave_out() {
     train_quick(&data, &model, "1", "256", &[]);
     assert!(!model.join("calibration.json").exists());
 }
+
+#[test]
+fn eval_reports_an_out_of_distribution_set_beside_the_split() {
+    // The shipped 3D-A on the short dataset's test split and, as the out-of-distribution set,
+    // a minute of one of tools/ood's configurations (flows that no training recording has).
+    let dir = tempfile::tempdir().unwrap();
+    let data = short_dataset().to_str().unwrap().to_string();
+    let ood = dir.path().join("ood");
+    let config = concat!(env!("CARGO_MANIFEST_DIR"), "/tools/ood/flows.toml");
+    run_ok(&[
+        "synth",
+        "--config",
+        config,
+        "--minutes",
+        "1",
+        "--seed",
+        "3042",
+        "--recording-id",
+        "42",
+        "--out",
+        ood.to_str().unwrap(),
+    ]);
+    let model = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/models/3d-a");
+    let json = dir.path().join("generalisation.json");
+    let stdout = run_ok(&[
+        "eval",
+        &data,
+        "--models",
+        model,
+        "--max-samples",
+        "2000",
+        "--ood-data",
+        ood.to_str().unwrap(),
+        &format!("--json={}", json.display()),
+    ]);
+    assert!(stdout.contains("in distribution: "), "{stdout}");
+    assert!(stdout.contains("out of distribution: "), "{stdout}");
+    let line = stdout
+        .lines()
+        .find(|l| l.starts_with("3D-A-W ") && l.contains(" / "))
+        .unwrap_or_else(|| panic!("no generalisation row:\n{stdout}"));
+    let figures: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let rmse_4s = |set: &str| -> f64 {
+        figures[set]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|r| r["name"] == "3D-A-W")
+            .unwrap()["rmse_m"][3]
+            .as_f64()
+            .unwrap()
+    };
+    let (inside, outside) = (rmse_4s("in_distribution"), rmse_4s("out_of_distribution"));
+    assert!(
+        inside > 0.0 && outside > 0.0 && inside != outside,
+        "{figures}"
+    );
+    // The row gives both RMSEs and their ratio as the JSON has them.
+    assert!(
+        line.contains(&format!("{inside:.2} / {outside:.2}"))
+            && line.contains(&format!("{:.2}x", outside / inside)),
+        "{line}\n{stdout}"
+    );
+    // The location head's accuracy by time before the decision, for the mixture rows.
+    assert!(
+        stdout.contains("Location head right in the ring sectors at exits"),
+        "{stdout}"
+    );
+    let bins = figures["out_of_distribution"][1]["legibility"]
+        .as_array()
+        .unwrap_or_else(|| panic!("{figures}"));
+    assert_eq!(bins.len(), 6, "{figures}");
+    assert!(bins.iter().any(|b| b["samples"].as_u64().unwrap() > 0));
+    // A folder without recordings is a clear error naming it.
+    let empty = dir.path().join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    let stderr = run_err(&[
+        "eval",
+        &data,
+        "--models",
+        model,
+        "--ood-data",
+        empty.to_str().unwrap(),
+    ]);
+    assert!(stderr.contains("empty"), "{stderr}");
+}
