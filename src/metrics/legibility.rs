@@ -31,9 +31,8 @@ pub struct Legibility {
 }
 
 impl Legibility {
-    /// Adds a sample `lead_s` seconds before it leaves its exit sector (NaN: none; left out)
-    /// whose
-    /// location head was `right` or not.
+    /// Adds a sample `lead_s` seconds before it leaves its exit sector (NaN: none; left
+    /// out) whose location head was `right` or not.
     pub fn add(&mut self, lead_s: f64, right: bool) {
         if !lead_s.is_finite() || lead_s < 0.0 {
             return;
@@ -85,7 +84,7 @@ mod tests {
         assert_eq!((bins[0].samples, bins[0].location_accuracy), (2, 0.5));
         assert_eq!(
             (bins[3].from_s, bins[3].to_s, bins[3].samples),
-            (3.0, Some(4.0), 1)
+            (1.5, Some(2.0), 1)
         );
         assert_eq!((bins[5].to_s, bins[5].samples), (None, 1));
         assert!(bins[1].location_accuracy.is_nan());

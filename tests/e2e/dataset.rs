@@ -294,6 +294,13 @@ fn respell_decimals(text: &str, spell: impl Fn(f64) -> String) -> String {
 #[test]
 fn files_in_other_writers_spellings_convert_and_export_byte_for_byte() {
     // Trailing zeros in the frame rate, and the motorcycles counted among the vehicles.
+    let meta = std::fs::read_to_string(
+        PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("recordings/neuweiler-synth/data/02_tracksMeta.csv"),
+    )
+    .unwrap();
+    let motorcycles = meta.lines().filter(|l| l.ends_with(",motorcycle")).count() as u32;
+    assert!(motorcycles > 0, "the embedded recording has no motorcycle");
     let folder = respelled_embedded(|name, text| match name {
         "02_recordingMeta.csv" => {
             let (header, row) = text.split_once('\n').unwrap();
@@ -301,9 +308,8 @@ fn files_in_other_writers_spellings_convert_and_export_byte_for_byte() {
             fields[2] = "25.0000".into();
             let (vehicles, vrus): (u32, u32) =
                 (fields[8].parse().unwrap(), fields[9].parse().unwrap());
-            // The embedded recording has 3 motorcycles.
-            fields[8] = (vehicles + 3).to_string();
-            fields[9] = (vrus - 3).to_string();
+            fields[8] = (vehicles + motorcycles).to_string();
+            fields[9] = (vrus - motorcycles).to_string();
             format!("{header}\n{}\n", fields.join(","))
         }
         _ => text,

@@ -54,7 +54,9 @@ fn a_fifteen_minute_recording_is_realistic() {
         .iter()
         .map(|c| c[1].as_u64().unwrap())
         .sum();
-    assert!((400..=650).contains(&tracks), "{tracks} tracks");
+    // Recordings differ in flow by design (quieter hours and days than the configured peak:
+    // the 22 training recordings hold 355 to 440 tracks each).
+    assert!((350..=650).contains(&tracks), "{tracks} tracks");
     let ring = s["median_speed_mps"]["ring"].as_f64().unwrap();
     assert!((6.0..=9.0).contains(&ring), "ring median speed {ring}");
     let arrival = s["median_speed_mps"]["arrival"].as_f64().unwrap();

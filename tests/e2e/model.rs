@@ -350,9 +350,13 @@ fn eval_reports_an_out_of_distribution_set_beside_the_split() {
     ]);
     assert!(stdout.contains("in distribution: "), "{stdout}");
     assert!(stdout.contains("out of distribution: "), "{stdout}");
-    let line = stdout
+    let gap = stdout
+        .split("in / out of distribution")
+        .nth(1)
+        .unwrap_or_else(|| panic!("no generalisation table:\n{stdout}"));
+    let line = gap
         .lines()
-        .find(|l| l.starts_with("3D-A-W ") && l.contains(" / "))
+        .find(|l| l.starts_with("3D-A-W "))
         .unwrap_or_else(|| panic!("no generalisation row:\n{stdout}"));
     let figures: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();

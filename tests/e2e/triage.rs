@@ -256,6 +256,13 @@ fn the_figures_agree_with_eval_on_the_same_recording() {
     ]);
     let names = ["3D-A-P", "3D-A-W", "CV"];
     let ours = figure_lines(stdout, &names);
+    // The location head by time before the decision is eval's own (it needs the samples'
+    // lead times): the shared figures are those before it.
+    let eval = eval
+        .split("Location head right in the ring sectors")
+        .next()
+        .unwrap()
+        .to_string();
     // Three tables of three rows, and the coverage of the two rows with uncertainty.
     assert_eq!(ours.len(), 11, "{stdout}");
     assert_eq!(
