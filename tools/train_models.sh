@@ -3,12 +3,15 @@
 # (tools/make_training_set.sh) and evaluates them together, in distribution and, with OOD set
 # to a folder from tools/make_ood_sets.sh, out of distribution. Each epoch sees MAX_SAMPLES
 # training samples (default 120,000 of about 430,000), drawn anew every epoch; 0 means every
-# training sample. The shipped models: 5 MSE epochs, as the method, then 20 NLL epochs
-# instead of its 3, the last 3 of them at a tenth of the learning rate (DECAY_EPOCHS), the
-# epoch of lowest validation loss kept (the method's rule). SEED is the training seed (the
-# initialisation and the draws of samples); the shipped models are seed 1, seed 2 measures
-# the spread. About 30 minutes per pair of models here with JOBS=2, which trains two variants
+# training sample. 5 MSE epochs, as the method, then 20 NLL epochs instead of its 3, the last
+# 3 of them at a tenth of the learning rate (DECAY_EPOCHS), the epoch of lowest validation
+# loss kept (the method's rule). SEED is the training seed (the initialisation and the draws
+# of samples). About 25 minutes per pair of models here with JOBS=2, which trains two variants
 # side by side, one core each. The figures use 20,000 evenly spaced samples per set.
+# The shipped models are not this script's output at these defaults: they are longer
+# from-scratch runs (45 epochs of every sample) warm-started on each regenerated training
+# set (`train --init-from`; each model's command.txt lists its chain). At the defaults here
+# 3D-A-W scored 4.59 m and 3D 4.17 m at 4 s on the randomised set's test split (README).
 # OUT (default assets/models) is where the model folders go: train elsewhere and copy them
 # over once done, so that the shipped models stay usable meanwhile.
 # usage: [VARIANTS="3d-a 3d-m 3d 2d"] [JOBS=1] [SEED=1] [MSE_EPOCHS=5] [NLL_EPOCHS=20] \
