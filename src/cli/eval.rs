@@ -154,13 +154,35 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     if !pairs.is_empty() && args.resamples == 0 {
         anyhow::bail!("--resamples 0: the bootstrap of --compare needs at least one resample");
     }
+    // The out-of-distribution set is read before anything is evaluated, so that a bad folder
+    // fails at once.
+    let ood = match &args.ood_data {
+        None => None,
+        Some(ood_dir) => {
+            let found = inputs::find(std::slice::from_ref(ood_dir), None)?;
+            let recordings = inputs::at_location(
+                found,
+                location,
+                "the models are for another location",
+                false,
+            )?;
+            let ood_set = roundview::dataset::samples_of(&recordings, &site, method)
+                .with_context(|| format!("failed to read samples from {}", ood_dir.display()))?;
+            let ood_indices =
+                roundview::dataset::evenly((0..ood_set.len()).collect(), args.max_samples);
+            if ood_indices.is_empty() {
+                anyhow::bail!("{}: no samples", ood_dir.display());
+            }
+            Some((ood_dir, ood_set, ood_indices))
+        }
+    };
     let options = Options {
         heads: args.heads,
         pairs: &pairs,
         resamples: args.resamples,
     };
     let (rows, comparisons) = evaluate_set(&predictors, &set, &indices, &options)?;
-    let Some(ood_dir) = &args.ood_data else {
+    let Some((ood_dir, ood_set, ood_indices)) = ood else {
         args.json.emit(&rows)?;
         if !args.json.text() {
             return Ok(());
@@ -171,19 +193,6 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             table(&rows)
         ));
     };
-    let found = inputs::find(std::slice::from_ref(ood_dir), None)?;
-    let recordings = inputs::at_location(
-        found,
-        location,
-        "the models are for another location",
-        false,
-    )?;
-    let ood_set = roundview::dataset::samples_of(&recordings, &site, method)
-        .with_context(|| format!("failed to read samples from {}", ood_dir.display()))?;
-    let ood_indices = roundview::dataset::evenly((0..ood_set.len()).collect(), args.max_samples);
-    if ood_indices.is_empty() {
-        anyhow::bail!("{}: no samples", ood_dir.display());
-    }
     let (ood_rows, ood_comparisons) = evaluate_set(&predictors, &ood_set, &ood_indices, &options)?;
     args.json.emit(&Generalisation {
         in_distribution: &rows,
