@@ -461,16 +461,11 @@ pub(super) fn backward_last_block_generic(
     grads: LastGrads,
     saved: Option<Saved>,
 ) {
-    let LastGrads {
-        input: grad_input,
-        weight: grad_weight,
-        input_weight: grad_input_weight,
-    } = grads;
     let width = weights.input_weight.len() / (4 * d.hidden) - 1;
     let h = d.hidden;
     let row = d.steps * weights.embed.map_or(width, |e| e.raw_width());
     // No raw input gradient asked for: every chunk gets an empty one.
-    let row_dx = if grad_input.is_empty() { 0 } else { row };
+    let row_dx = if grads.input.is_empty() { 0 } else { row };
     for c in chunks(d.rows) {
         let chunk = Dims { rows: c.len(), ..d };
         backward_last_chunk(
@@ -480,9 +475,9 @@ pub(super) fn backward_last_block_generic(
             weights,
             &grad_last[c.start * h..c.end * h],
             LastGrads {
-                input: &mut grad_input[c.start * row_dx..c.end * row_dx],
-                weight: grad_weight,
-                input_weight: grad_input_weight,
+                input: &mut grads.input[c.start * row_dx..c.end * row_dx],
+                weight: &mut *grads.weight,
+                input_weight: &mut *grads.input_weight,
             },
             saved.map(|s| s.rows(c.clone(), d)),
         );
