@@ -17,6 +17,10 @@ use roundview::round::{
 use roundview::site::Site;
 use roundview::synth::{SynthConfig, simulate};
 
+/// The allocator of the `roundview` binary, so that the bench measures what `convert` runs.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 fn best_of<T>(runs: usize, mut f: impl FnMut() -> T) -> (f64, T) {
     let mut best = f64::INFINITY;
     let mut out = None;

@@ -1,9 +1,12 @@
 #!/usr/bin/env bash
 # Converting a whole dataset folder: 24 fifteen-minute recordings (about 6 M rows, made by
 # tools/make_real_shaped_dataset.sh) against one of them converted alone, in the same run.
-# Three rounds of one recording alone then the folder; prints every time, the floor's ratio
-# of the best of each (folder time against single-recording time x 24 / cores: at most 1.3),
-# each round's ratio, and the peak memory of the folder runs (floor: under 1.5 GB).
+# Three rounds of one recording alone, the same recording alone on one core (taskset), then
+# the folder; prints every time, the floor's ratio of the best of each (folder time against
+# single-recording time x 24 / cores: at most 1.3), the same against the one-core time (how
+# well the folder uses the cores: one conversion alone already keeps both cores partly busy,
+# which the first ratio counts against the folder), each round's ratio, and the peak memory
+# of the folder runs (floor: under 1.5 GB).
 # usage: benches/convert_folder.sh [DATASET_DIR]   (made in a scratch folder when not given)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -23,26 +26,34 @@ single() {
   /usr/bin/time -f "%e %M" -o "$work/single.time" "$roundview" --quiet convert "$dataset/data/02_tracks.csv" -o "$work/single.mcap" >/dev/null
   read -r s _ < "$work/single.time"; echo "$s"
 }
+single_one_core() {
+  /usr/bin/time -f "%e %M" -o "$work/single1.time" taskset -c 0 "$roundview" --quiet convert "$dataset/data/02_tracks.csv" -o "$work/single1.mcap" >/dev/null
+  read -r s _ < "$work/single1.time"; echo "$s"
+}
 folder() {
   rm -rf "$work/mcaps"
   /usr/bin/time -f "%e %M" -o "$work/folder.time" "$roundview" --quiet convert "$dataset" -o "$work/mcaps" >/dev/null
   cat "$work/folder.time"
 }
-# Three rounds, each one recording alone then the folder; the floor compares the best of each.
-singles=(); folders=(); peaks=()
+# Three rounds, each one recording alone (on all cores, then on one) then the folder; the
+# floor compares the best of each.
+singles=(); ones=(); folders=(); peaks=()
 for round in 1 2 3; do
   singles+=("$(single)")
+  ones+=("$(single_one_core)")
   read -r folder_s folder_kb <<< "$(folder)"
   folders+=("$folder_s"); peaks+=("$folder_kb")
 done
 best() { printf '%s\n' "$@" | sort -g | head -1; }
-single_s=$(best "${singles[@]}"); folder_s=$(best "${folders[@]}"); peak_kb=$(best "${peaks[@]}" | tail -1)
+single_s=$(best "${singles[@]}"); one_s=$(best "${ones[@]}"); folder_s=$(best "${folders[@]}"); peak_kb=$(best "${peaks[@]}" | tail -1)
 peak_kb=$(printf '%s\n' "${peaks[@]}" | sort -g | tail -1)
 echo "dataset: 24 recordings, $rows rows, $cores cores"
 echo "one recording alone (3 runs): ${singles[*]} s"
+echo "one recording on one core:    ${ones[*]} s"
 echo "the folder (3 runs):          ${folders[*]} s"
 printf 'best: one recording %.2f s, the folder %.2f s (%.2f s per recording)\n' "$single_s" "$folder_s" "$(echo "$folder_s / 24" | bc -l)"
 printf 'folder / (single x 24 / cores): %.2fx (floor: at most 1.3x)\n' "$(echo "$folder_s / ($single_s * 24 / $cores)" | bc -l)"
+printf 'folder / (single on one core x 24 / cores): %.2fx (the cores'"'"' use)\n' "$(echo "$folder_s / ($one_s * 24 / $cores)" | bc -l)"
 for i in 0 1 2; do
   printf '  round %d: %.2fx\n' "$((i + 1))" "$(echo "${folders[$i]} / (${singles[$i]} * 24 / $cores)" | bc -l)"
 done
