@@ -45,7 +45,7 @@ for round in 1 2 3; do
   folders+=("$folder_s"); peaks+=("$folder_kb")
 done
 best() { printf '%s\n' "$@" | sort -g | head -1; }
-single_s=$(best "${singles[@]}"); one_s=$(best "${ones[@]}"); folder_s=$(best "${folders[@]}"); peak_kb=$(best "${peaks[@]}" | tail -1)
+single_s=$(best "${singles[@]}"); one_s=$(best "${ones[@]}"); folder_s=$(best "${folders[@]}")
 peak_kb=$(printf '%s\n' "${peaks[@]}" | sort -g | tail -1)
 echo "dataset: 24 recordings, $rows rows, $cores cores"
 echo "one recording alone (3 runs): ${singles[*]} s"
@@ -59,4 +59,4 @@ for i in 0 1 2; do
 done
 printf 'folder / (single x 24):         %.2fx (what running them one after another would take)\n' "$(echo "$folder_s / ($single_s * 24)" | bc -l)"
 echo "peak memory of the folder runs: at most $((peak_kb / 1024)) MB (floor: under 1536 MB)"
-echo "MCAP: $(du -sm "$work/mcaps" | cut -f1) MB for 24 x 15 minutes"
+echo "MCAP: $(du -sm "$work/mcaps" | cut -f1) MB for the 24 recordings"
