@@ -124,10 +124,10 @@ fn main() {
         let recording = read_recording_with(&files, keep_spelling)
             .expect("read")
             .recording;
-        write_mcap(&recording, Some(&site), &mcap, &mut |_, _| {}).expect("convert")
+        write_mcap(&recording, Some(&site), None, &mcap, &mut |_, _| {}).expect("convert")
     });
     let (write_s, _) = best_of(runs, || {
-        write_mcap(&recording, Some(&site), &mcap, &mut |_, _| {}).expect("write")
+        write_mcap(&recording, Some(&site), None, &mcap, &mut |_, _| {}).expect("write")
     });
     let messages = message_bytes(&mcap);
     let (zstd_s, compressed) = best_of(runs, || zstd_level_1(&messages));

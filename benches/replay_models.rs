@@ -36,8 +36,14 @@ fn main() {
             let recording =
                 simulate(&Site::neuweiler(), &SynthConfig::default()).expect("a simulation");
             let path = dir.path().join("02.mcap");
-            write_mcap(&recording, Some(&Site::neuweiler()), &path, &mut |_, _| {})
-                .expect("the MCAP");
+            write_mcap(
+                &recording,
+                Some(&Site::neuweiler()),
+                None,
+                &path,
+                &mut |_, _| {},
+            )
+            .expect("the MCAP");
             path
         }
     };

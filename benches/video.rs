@@ -20,7 +20,14 @@ fn main() {
         .expect("recording 02");
     let recording = read_recording(&files).expect("a readable recording");
     let mcap = dir.path().join("02.mcap");
-    write_mcap(&recording, Some(&Site::neuweiler()), &mcap, &mut |_, _| {}).expect("the MCAP");
+    write_mcap(
+        &recording,
+        Some(&Site::neuweiler()),
+        None,
+        &mcap,
+        &mut |_, _| {},
+    )
+    .expect("the MCAP");
     let bag = Bag::open(&mcap).expect("the MCAP opens");
     let predictor =
         Predictor::load(&roundview::shipped::default_model().expect("the model")).expect("a model");

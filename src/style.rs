@@ -57,3 +57,17 @@ pub const SERIES_COLORS: [Rgb; 5] = [
     [200, 120, 220],
     [90, 90, 90],
 ];
+
+/// How a line string of a Lanelet2 map is drawn: its colour, opacity (0..255) and width in m.
+pub fn lane_marking(style: crate::site::lanelet2::BoundaryStyle) -> (Rgb, u8, f64) {
+    use crate::site::lanelet2::BoundaryStyle;
+    match style {
+        BoundaryStyle::Solid | BoundaryStyle::Dashed => ([245, 245, 245], 230, 0.12),
+        BoundaryStyle::Edge => ([235, 175, 60], 230, 0.2),
+        BoundaryStyle::Virtual => ([170, 170, 170], 110, 0.05),
+    }
+}
+
+/// The dashes of a dashed lane marking, m: a German urban guide line (Leitlinie) is 3 m of
+/// line and 6 m of gap (RMS, Richtlinien für die Markierung von Straßen).
+pub const LANE_DASH_M: (f64, f64) = (3.0, 6.0);

@@ -22,6 +22,9 @@ pub struct RecordingSummary {
     /// The site the zones, areas and routes come from; `None` where roundview has no site
     /// for the location (they are then left out).
     pub site: Option<String>,
+    /// The Lanelet2 map found for the location in the dataset's `maps/` folder, in one line
+    /// (`None` where there is none).
+    pub lanelet2: Option<String>,
     /// What the reader accepted but noticed (derived meta fields that disagree with the
     /// tracks, a missing background image), one line each.
     pub warnings: Vec<String>,
@@ -169,6 +172,7 @@ pub fn summarize(
         recording_id: recording.meta.recording_id,
         location_id: recording.meta.location_id,
         site: site.map(|s| s.name.clone()),
+        lanelet2: None,
         warnings: Vec::new(),
         duration_s: recording.meta.duration_s,
         frame_rate_hz: recording.meta.frame_rate_hz,
@@ -307,6 +311,9 @@ impl fmt::Display for RecordingSummary {
         writeln!(f, "  tracks by class: {}", classes.join(", "))?;
         for warning in &self.warnings {
             writeln!(f, "  warning: {warning}")?;
+        }
+        if let Some(map) = &self.lanelet2 {
+            writeln!(f, "  {map}")?;
         }
         writeln!(
             f,

@@ -14,6 +14,8 @@ use std::path::{Path, PathBuf};
 use foxglove::Encode;
 use foxglove::schemas::{CubePrimitive, Duration, Pose, SceneEntity, SceneUpdate, Vector3};
 use mcap::Attachment;
+
+use crate::site::lanelet2::Lanelet2Map;
 use mcap::records::Metadata;
 use prost::Message;
 
@@ -91,11 +93,12 @@ fn mcap_error(path: &Path) -> impl Fn(mcap::McapError) -> BagError + '_ {
 /// replaces `path` only when complete.
 pub fn write_family_mcap(
     recording: &FamilyRecording,
+    lanelet2: Option<&Lanelet2Map>,
     path: &Path,
 ) -> Result<ConvertStats, BagError> {
     write_via_temporary(
         path,
-        |tmp| write_to(recording, tmp),
+        |tmp| write_to(recording, lanelet2, tmp),
         |source| BagError::Io {
             path: path.to_path_buf(),
             source,
@@ -103,7 +106,11 @@ pub fn write_family_mcap(
     )
 }
 
-fn write_to(recording: &FamilyRecording, path: &Path) -> Result<ConvertStats, BagError> {
+fn write_to(
+    recording: &FamilyRecording,
+    lanelet2: Option<&Lanelet2Map>,
+    path: &Path,
+) -> Result<ConvertStats, BagError> {
     let io_error = |source| BagError::Io {
         path: path.to_path_buf(),
         source,
@@ -159,6 +166,14 @@ fn write_to(recording: &FamilyRecording, path: &Path) -> Result<ConvertStats, Ba
             &BTreeMap::new(),
         )
         .map_err(&fail)?;
+    let lanelet2_channel = match lanelet2 {
+        Some(_) => Some(
+            writer
+                .add_channel(scene_schema, super::LANELET2_TOPIC, "protobuf", &latched)
+                .map_err(&fail)?,
+        ),
+        None => None,
+    };
 
     writer
         .write_metadata(&Metadata {
@@ -196,9 +211,20 @@ fn write_to(recording: &FamilyRecording, path: &Path) -> Result<ConvertStats, Ba
     writer
         .write_metadata(&Metadata {
             name: super::SOURCE_RECORD.into(),
-            metadata: source,
+            metadata: super::write::with_lanelet2_source(source, lanelet2),
         })
         .map_err(&fail)?;
+    if let Some(map) = lanelet2 {
+        writer
+            .attach(&Attachment {
+                log_time: 0,
+                create_time: 0,
+                name: map.file_name.clone(),
+                media_type: super::OSM_MEDIA_TYPE.into(),
+                data: Cow::Borrowed(&map.osm),
+            })
+            .map_err(&fail)?;
+    }
     if let Some((name, png)) = &recording.background {
         let media_type = match name.ends_with(".jpg") {
             true => "image/jpeg",
@@ -231,6 +257,12 @@ fn write_to(recording: &FamilyRecording, path: &Path) -> Result<ConvertStats, Ba
     };
     sink.put(&mut writer, files_channel, 0, &files.encode_to_vec())
         .map_err(&fail)?;
+    if let (Some(map), Some(channel)) = (lanelet2, lanelet2_channel) {
+        let mut bytes = Vec::new();
+        Encode::encode(&super::lanelet2_scene(map), &mut bytes)
+            .map_err(|e| BagError::content(path, format!("cannot encode the Lanelet2 map: {e}")))?;
+        sink.put(&mut writer, channel, 0, &bytes).map_err(&fail)?;
+    }
     let rate = recording.frame_rate_hz;
     let lifetime_nanos = frame_nanos(2, rate);
     let by_frame = recording.rows_by_frame();

@@ -2,13 +2,15 @@
 //! as the input of replay.
 //!
 //! A file holds roundview's lossless messages (every column of the tracks and tracksMeta
-//! files), the recordingMeta row as a metadata record, the background image and the site file
-//! as attachments, and Foxglove's well-known schemas for what Foxglove draws with no set-up.
+//! files), the recordingMeta row as a metadata record, the background image, the site file
+//! and the location's Lanelet2 map (where the dataset has one) as attachments, and
+//! Foxglove's well-known schemas for what Foxglove draws with no set-up.
 //! Chunks are zstd-compressed and indexed; log time = publish time = frame / frameRate from
 //! the recording's start; the same input always gives the same bytes.
 
 mod family;
 mod file;
+mod lanelets;
 mod read;
 mod scene;
 mod write;
@@ -18,6 +20,8 @@ pub mod proto;
 use std::path::PathBuf;
 
 pub use family::{FamilyInfo, export_family, family_info, is_family, write_family_mcap};
+pub(crate) use lanelets::lanelet2_scene;
+pub use lanelets::{family_georeference, georeference};
 pub use read::{Bag, BagInfo, ChannelInfo, FrameStream};
 pub use scene::{SITE_FRAME, UTM_FRAME};
 pub(crate) use scene::{
@@ -35,6 +39,9 @@ pub const TRACKS_META_TOPIC: &str = "/round/tracks_meta";
 pub const ROAD_USERS_TOPIC: &str = "/scene/road_users";
 /// The site's zones and lanes, once at time 0 (`foxglove.SceneUpdate`).
 pub const SITE_TOPIC: &str = "/scene/site";
+/// The lane boundaries of the location's Lanelet2 map, once at time 0, in files converted
+/// from a dataset folder with one (`foxglove.SceneUpdate`).
+pub const LANELET2_TOPIC: &str = "/map/lanelet2";
 /// Every road user's speed per frame, for the Plot panel (`roundview.RoadUserSpeeds`).
 pub const SPEEDS_TOPIC: &str = "/round/speeds";
 /// The predictions of a replay's review MCAP, per prediction frame (`foxglove.SceneUpdate`,
@@ -75,6 +82,8 @@ pub const BACKGROUND_SUFFIX: &str = "_background.png";
 pub const DRAWN_BACKGROUND: &str = "background_from_site.png";
 /// Media type of the site-file attachment.
 pub const SITE_MEDIA_TYPE: &str = "application/toml";
+/// Media type of the Lanelet2 map attachment (OSM XML, as registered with IANA).
+pub const OSM_MEDIA_TYPE: &str = "application/vnd.openstreetmap.data+xml";
 
 /// Errors of writing and reading roundview's MCAP files.
 #[derive(Debug, thiserror::Error)]
@@ -184,7 +193,7 @@ mod tests {
         let recording = crate::synth::test_recording(60.0, 40.0, 7);
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("r.mcap");
-        write_mcap(&recording, Some(&site), &path, &mut |_, _| {}).unwrap();
+        write_mcap(&recording, Some(&site), None, &path, &mut |_, _| {}).unwrap();
         let bag = Bag::open(&path).unwrap();
         let frames: Vec<_> = bag.frames(None).map(Result::unwrap).collect();
         assert!(frames.windows(2).all(|w| w[0].frame < w[1].frame));

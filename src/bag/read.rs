@@ -13,6 +13,7 @@ use super::{BagError, frame_nanos};
 use crate::round::{
     AgentClass, Recording, RecordingMeta, Spelling, TrackMeta, Tracks, recording_meta_from_fields,
 };
+use crate::site::lanelet2::Lanelet2Map;
 
 /// An open roundview MCAP file.
 pub struct Bag {
@@ -225,6 +226,28 @@ impl Bag {
         Ok(self
             .attachment_where(|a| a.media_type == super::SITE_MEDIA_TYPE)?
             .map(|bytes| String::from_utf8_lossy(&bytes).into_owned()))
+    }
+
+    /// The location's Lanelet2 map the recording was converted with, placed in its frame, if
+    /// one is attached.
+    pub fn lanelet2(&self) -> Result<Option<Lanelet2Map>, BagError> {
+        let Some(index) = self
+            .file
+            .summary
+            .attachment_indexes
+            .iter()
+            .find(|a| a.media_type == super::OSM_MEDIA_TYPE)
+        else {
+            return Ok(None);
+        };
+        let name = index.name.clone();
+        let Some(osm) = self.attachment_where(|a| a.media_type == super::OSM_MEDIA_TYPE)? else {
+            return Ok(None);
+        };
+        let georeference = super::georeference(self.recording_meta());
+        Lanelet2Map::from_osm(name, osm, &georeference)
+            .map(Some)
+            .map_err(|e| BagError::content(&self.file.path, format!("the attached {e}")))
     }
 
     /// How the input files were spelled (roundview's own spelling when the file has no

@@ -15,6 +15,7 @@ use super::proto::{self, TrackFrame, TracksMeta};
 use super::{BagError, Sequencer, scene};
 use crate::fsio::write_via_temporary;
 use crate::round::{Recording, recording_meta_fields};
+use crate::site::lanelet2::Lanelet2Map;
 use crate::site::{Site, render_background_png};
 
 /// What a conversion wrote.
@@ -34,12 +35,25 @@ struct Channels {
     tracks_meta: u16,
     road_users: u16,
     site: Option<u16>,
+    lanelet2: Option<u16>,
     poses: u16,
     tf: u16,
     spelling: Option<u16>,
     background: u16,
     ground: u16,
     location_fixes: u16,
+}
+
+/// The source record with the Lanelet2 map's file and reading added, where there is one.
+pub(crate) fn with_lanelet2_source(
+    mut source: BTreeMap<String, String>,
+    lanelet2: Option<&Lanelet2Map>,
+) -> BTreeMap<String, String> {
+    if let Some(map) = lanelet2 {
+        source.insert("lanelet2".into(), map.file_name.clone());
+        source.insert("lanelet2_reading".into(), map.reading.describe().into());
+    }
+    source
 }
 
 fn mcap_error(path: &Path) -> impl Fn(mcap::McapError) -> BagError + '_ {
@@ -74,6 +88,7 @@ fn channel_metadata(latched: bool) -> BTreeMap<String, String> {
 fn add_channels<W: std::io::Write + std::io::Seek>(
     writer: &mut Writer<W>,
     with_site: bool,
+    with_lanelet2: bool,
     with_spelling: bool,
 ) -> Result<Channels, mcap::McapError> {
     let tracks_schema = writer.add_schema(
@@ -119,6 +134,14 @@ fn add_channels<W: std::io::Write + std::io::Seek>(
             true => Some(add_foxglove_channel::<foxglove::schemas::SceneUpdate, _>(
                 writer,
                 super::SITE_TOPIC,
+                true,
+            )?),
+            false => None,
+        },
+        lanelet2: match with_lanelet2 {
+            true => Some(add_foxglove_channel::<foxglove::schemas::SceneUpdate, _>(
+                writer,
+                super::LANELET2_TOPIC,
                 true,
             )?),
             false => None,
@@ -280,12 +303,13 @@ fn encode<T: Encode>(message: &T, buffer: &mut Vec<u8>) -> Result<(), String> {
 pub fn write_mcap(
     recording: &Recording,
     site: Option<&Site>,
+    lanelet2: Option<&Lanelet2Map>,
     path: &Path,
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<ConvertStats, BagError> {
     write_via_temporary(
         path,
-        |tmp| write_to(recording, site, tmp, progress),
+        |tmp| write_to(recording, site, lanelet2, tmp, progress),
         |source| BagError::Io {
             path: path.to_path_buf(),
             source,
@@ -296,6 +320,7 @@ pub fn write_mcap(
 fn write_to(
     recording: &Recording,
     site: Option<&Site>,
+    lanelet2: Option<&Lanelet2Map>,
     path: &Path,
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<ConvertStats, BagError> {
@@ -312,6 +337,7 @@ fn write_to(
     let channels = add_channels(
         &mut writer,
         site.is_some(),
+        lanelet2.is_some(),
         !recording.spelling.is_default(),
     )
     .map_err(&fail)?;
@@ -366,6 +392,7 @@ fn write_to(
             ),
         ),
     ]);
+    let source = with_lanelet2_source(source, lanelet2);
     writer
         .write_metadata(&Metadata {
             name: super::SOURCE_RECORD.into(),
@@ -395,6 +422,13 @@ fn write_to(
             site.source_toml.as_bytes(),
         ));
     }
+    if let Some(map) = lanelet2 {
+        attachments.push((
+            map.file_name.clone(),
+            super::OSM_MEDIA_TYPE,
+            map.osm.as_slice(),
+        ));
+    }
     for (name, media_type, data) in attachments {
         writer
             .attach(&Attachment {
@@ -417,6 +451,11 @@ fn write_to(
     if let (Some(site), Some(channel)) = (site, channels.site) {
         encode(&scene::site_scene(site), &mut buffer)
             .map_err(|e| encode_error("the site scene", e))?;
+        sink.put(&mut writer, channel, 0, &buffer).map_err(&fail)?;
+    }
+    if let (Some(map), Some(channel)) = (lanelet2, channels.lanelet2) {
+        encode(&super::lanelet2_scene(map), &mut buffer)
+            .map_err(|e| encode_error("the Lanelet2 map", e))?;
         sink.put(&mut writer, channel, 0, &buffer).map_err(&fail)?;
     }
     if let Some(channel) = channels.spelling {

@@ -10,7 +10,9 @@ use anyhow::Context;
 use clap::Args;
 
 use super::inputs;
-use roundview::bag::{ConvertStats, write_family_mcap, write_mcap};
+use roundview::bag::{
+    ConvertStats, family_georeference, georeference, write_family_mcap, write_mcap,
+};
 use roundview::levelx::{Dataset, detect_all};
 use roundview::round::{ReadOptions, RecordingFiles, RecordingIds, location_label};
 use roundview::site::Site;
@@ -110,8 +112,20 @@ fn convert_one(
     if !recording.spelling.is_default() {
         notes.push("kept the input's own spelling (numbers, line endings) for export".into());
     }
-    let stats = write_mcap(recording, site.as_ref(), output, &mut |_, _| {})
-        .with_context(|| format!("failed to write {}", output.display()))?;
+    let lanelet2 = inputs::lanelet2_map(
+        files,
+        recording.meta.location_id,
+        Some(georeference(&recording.meta)),
+        &mut notes,
+    );
+    let stats = write_mcap(
+        recording,
+        site.as_ref(),
+        lanelet2.as_ref(),
+        output,
+        &mut |_, _| {},
+    )
+    .with_context(|| format!("failed to write {}", output.display()))?;
     Ok(Converted {
         output: output.to_path_buf(),
         stats,
@@ -134,7 +148,13 @@ fn convert_family(
     notes.push(format!(
         "{dataset}: written without zones (the method's site and models are rounD's)"
     ));
-    let stats = write_family_mcap(&recording, output)
+    let lanelet2 = inputs::lanelet2_map(
+        files,
+        recording.location_id,
+        family_georeference(&recording),
+        &mut notes,
+    );
+    let stats = write_family_mcap(&recording, lanelet2.as_ref(), output)
         .with_context(|| format!("failed to write {}", output.display()))?;
     Ok(Converted {
         output: output.to_path_buf(),

@@ -41,6 +41,7 @@ pub fn run(args: DemoArgs, progress: bool) -> anyhow::Result<()> {
     write_mcap(
         &recording,
         Some(&roundview::site::Site::neuweiler()),
+        None,
         &mcap,
         &mut |_, _| {},
     )

@@ -13,6 +13,7 @@ use roundview::round::{
     read_recording_with, resolve_all,
 };
 use roundview::site::Site;
+use roundview::site::lanelet2::{Georeference, Lanelet2Map};
 
 /// The recordings that `paths` name, restricted to `ids`.
 pub(crate) fn find(
@@ -216,6 +217,42 @@ pub(crate) fn keep_at_location<T>(
         eprintln!("{line}");
     }
     Ok(used)
+}
+
+/// The Lanelet2 map of the recording's location from its dataset folder's `maps/`, where
+/// there is one that can be read and placed; otherwise a note says why it was left out (a map
+/// is never a reason to refuse a recording).
+pub(crate) fn lanelet2_map(
+    files: &RecordingFiles,
+    location_id: u32,
+    georeference: Option<Georeference>,
+    notes: &mut Vec<String>,
+) -> Option<Lanelet2Map> {
+    let data_dir = files.tracks.parent()?;
+    let (path, search_notes) = roundview::site::lanelet2::find(data_dir, location_id);
+    notes.extend(search_notes.into_iter().map(|n| format!("warning: {n}")));
+    let path = path?;
+    let Some(georeference) = georeference else {
+        notes.push(format!(
+            "warning: left out the Lanelet2 map {}: the recordingMeta has no latLocation, \
+             lonLocation, xUtmOrigin and yUtmOrigin to place it by",
+            super::shown(&path).display()
+        ));
+        return None;
+    };
+    match Lanelet2Map::load(&path, &georeference) {
+        Ok(map) => {
+            notes.push(map.summary());
+            Some(map)
+        }
+        Err(e) => {
+            notes.push(format!(
+                "warning: left out the Lanelet2 map {}: {e}",
+                super::shown(&path).display()
+            ));
+            None
+        }
+    }
 }
 
 #[cfg(test)]

@@ -57,6 +57,12 @@ pub fn run(args: InspectArgs) -> anyhow::Result<()> {
             let (recording, warnings) = inputs::read_family(files, dataset, args.strict)?;
             let mut summary = FamilySummary::of(&recording);
             summary.warnings = warnings.iter().map(ToString::to_string).collect();
+            let georeference = roundview::bag::family_georeference(&recording);
+            let mut notes = Vec::new();
+            summary.lanelet2 =
+                inputs::lanelet2_map(files, recording.location_id, georeference, &mut notes)
+                    .map(|map| map.summary());
+            summary.warnings.extend(warnings_of(&notes));
             if args.json.text() {
                 super::print(&summary.to_string())?;
             }
@@ -68,6 +74,17 @@ pub fn run(args: InspectArgs) -> anyhow::Result<()> {
         let site = Site::for_location(recording.meta.location_id, chosen.as_ref());
         let mut summary = summarize(recording, site.as_ref(), method.acceleration_threshold_mps2);
         summary.warnings = reading.warnings.iter().map(ToString::to_string).collect();
+        let mut notes = Vec::new();
+        let georeference = roundview::bag::georeference(&recording.meta);
+        if let Some(map) = inputs::lanelet2_map(
+            files,
+            recording.meta.location_id,
+            Some(georeference),
+            &mut notes,
+        ) {
+            summary.lanelet2 = Some(map.summary());
+        }
+        summary.warnings.extend(warnings_of(&notes));
         if args.json.text() {
             super::print(&summary.to_string())?;
             if args.overlaps {
@@ -77,4 +94,12 @@ pub fn run(args: InspectArgs) -> anyhow::Result<()> {
         summaries.push(serde_json::to_value(&summary)?);
     }
     args.json.emit(&summaries)
+}
+
+/// The warnings among the notes of finding a map, without their `warning: ` prefix.
+fn warnings_of(notes: &[String]) -> Vec<String> {
+    notes
+        .iter()
+        .filter_map(|n| n.strip_prefix("warning: ").map(str::to_string))
+        .collect()
 }

@@ -33,6 +33,9 @@ pub struct FamilySummary {
     pub median_speed_mps: f64,
     /// What the reader accepted but noticed, one line each.
     pub warnings: Vec<String>,
+    /// The Lanelet2 map found for the location in the dataset's `maps/` folder, in one line
+    /// (`None` where there is none).
+    pub lanelet2: Option<String>,
 }
 
 fn median(mut values: Vec<f64>) -> f64 {
@@ -76,6 +79,7 @@ impl FamilySummary {
             ),
             median_speed_mps: median(recording.rows.speed_mps.clone()),
             warnings: Vec::new(),
+            lanelet2: None,
         }
     }
 }
@@ -103,6 +107,9 @@ impl fmt::Display for FamilySummary {
         writeln!(f, "  tracks by class: {}", classes.join(", "))?;
         for warning in &self.warnings {
             writeln!(f, "  warning: {warning}")?;
+        }
+        if let Some(map) = &self.lanelet2 {
+            writeln!(f, "  {map}")?;
         }
         writeln!(
             f,

@@ -25,6 +25,7 @@ use crate::bag::{self, BagError, SITE_FRAME, Sequencer};
 use crate::metrics::Figures;
 use crate::round::{Recording, RecordingMeta};
 use crate::site::Site;
+use crate::site::lanelet2::Lanelet2Map;
 
 /// The modes of each prediction frame with their probabilities (JSON).
 pub const MODES_TOPIC: &str = "/prediction/modes";
@@ -48,6 +49,7 @@ const RMSE_SCHEMA: &str = r##"{"title":"roundview.HorizonRmse","type":"object","
 struct Channels {
     tf: u16,
     site: u16,
+    lanelet2: Option<u16>,
     background: u16,
     ground: u16,
     road_users: u16,
@@ -99,12 +101,13 @@ fn line(kind: LineType, points: &[[f64; 2]], pen: Pen) -> LinePrimitive {
 }
 
 impl ReviewMcap {
-    /// Starts the file at `path`: the metadata records, the frame tree, the site, the
-    /// background (as an image and on the ground) and the channels of the per-frame topics.
+    /// Starts the file at `path`: the metadata records, the frame tree, the site and the
+    /// Lanelet2 map where there is one, the background (as an image and on the ground) and
+    /// the channels of the per-frame topics.
     pub fn create(
         path: &Path,
         meta: &RecordingMeta,
-        site: &Site,
+        (site, lanelet2): (&Site, Option<&Lanelet2Map>),
         background_png: &[u8],
         replay: BTreeMap<String, String>,
         (rate_frames, locations): (u32, usize),
@@ -135,6 +138,17 @@ impl ReviewMcap {
                 true,
             )
             .map_err(fail)?,
+            lanelet2: match lanelet2 {
+                Some(_) => Some(
+                    bag::add_foxglove_channel::<foxglove::schemas::SceneUpdate, _>(
+                        &mut writer,
+                        bag::LANELET2_TOPIC,
+                        true,
+                    )
+                    .map_err(fail)?,
+                ),
+                None => None,
+            },
             background: bag::add_foxglove_channel::<foxglove::schemas::CompressedImage, _>(
                 &mut writer,
                 bag::BACKGROUND_TOPIC,
@@ -204,6 +218,9 @@ impl ReviewMcap {
         };
         review.encode(review.channels.tf, 0, &bag::frame_transforms(meta))?;
         review.encode(review.channels.site, 0, &bag::site_scene(site))?;
+        if let (Some(map), Some(channel)) = (lanelet2, review.channels.lanelet2) {
+            review.encode(channel, 0, &bag::lanelet2_scene(map))?;
+        }
         if !background_png.is_empty() {
             let image = bag::background_image(background_png);
             review.encode(review.channels.background, 0, &image)?;

@@ -391,6 +391,10 @@ fn replay_into(
     let names: Vec<String> = models.iter().map(|m| m.name.to_string()).collect();
     viz::send_blueprint(&rec, options.live.is_some(), &names)?;
     viz::log_site(&rec, site, &background)?;
+    let lanelet2 = bag.lanelet2()?;
+    if let Some(map) = &lanelet2 {
+        viz::log_lanelet2(&rec, map)?;
+    }
     if let Some(anchors) = models.iter().find_map(|m| m.predictor.anchors.as_ref()) {
         viz::log_anchor_legend(&rec, site, anchors)?;
     }
@@ -418,7 +422,7 @@ fn replay_into(
         Some(path) => Some(foxglove::ReviewMcap::create(
             path,
             &meta,
-            site,
+            (site, lanelet2.as_ref()),
             &background,
             BTreeMap::from([
                 (

@@ -2,6 +2,7 @@
 //! centrelines, the method's zones as polygons, the lane reference points and the location
 //! classes; zone lookup for a point, and the rendered background image.
 
+pub mod lanelet2;
 mod lookup;
 mod outline;
 mod render;

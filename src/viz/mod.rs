@@ -7,6 +7,8 @@
 //! input writes the same file. Each road user is its own entity (`world/agents/<id>`) with its
 //! 2 s history and its prediction below it, cleared when its track ends.
 
+mod lanelets;
+
 use std::path::Path;
 
 use rerun::{
@@ -20,6 +22,8 @@ use rerun::{
 
 use crate::site::Site;
 use crate::style::{Rgb, class_color, location_color};
+
+pub use lanelets::{LANELET2, log_lanelet2};
 
 /// Entity of the background image.
 pub const BACKGROUND: &str = "world/background";

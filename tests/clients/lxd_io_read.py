@@ -39,5 +39,6 @@ print(json.dumps({
     "num_tracks": int(recording.get_meta_data("numTracks")),
     "num_frames": len(recording.frames),
     "background_shape": list(image.shape),
+    "lanelet2_map_file": str(recording.lanelet2_map_file) if recording.lanelet2_map_file else None,
     "tracks": tracks,
 }))

@@ -37,6 +37,7 @@ fix_positions = []
 grid = None
 speed_mismatches = 0
 last_speeds = {}
+lanelet2 = None
 with open(sys.argv[1], "rb") as f:
     reader = make_reader(f, decoder_factories=[DecoderFactory()], validate_crcs=True)
     summary = reader.get_summary()
@@ -101,6 +102,16 @@ with open(sys.argv[1], "rb") as f:
                 "fields": sorted(f.name for f in g.fields),
                 "complete": len(g.data) == grid_rows * g.row_stride and g.row_stride == g.column_count * g.cell_stride,
             }
+        elif channel.topic == "/map/lanelet2":
+            scene = SceneUpdate.FromString(message.data)
+            points = [p for e in scene.entities for line in e.lines for p in line.points]
+            lanelet2 = {
+                "entities": len(scene.entities),
+                "without_way": sum(1 for e in scene.entities if "way" not in {kv.key for kv in e.metadata}),
+                "frames": sorted({e.frame_id for e in scene.entities}),
+                "extent": [min(p.x for p in points), max(p.x for p in points),
+                           min(p.y for p in points), max(p.y for p in points)],
+            }
         elif channel.topic == "/scene/road_users":
             scene = SceneUpdate.FromString(message.data)
             scene_entities += len(scene.entities)
@@ -127,6 +138,7 @@ if fix_positions and "latLocation" in meta:
     here = (float(meta["latLocation"]), float(meta["lonLocation"]))
     far = max(metres(here, p) for p in fix_positions)
 print(json.dumps({
+    "lanelet2": lanelet2,
     "location_fixes": fixes,
     "farthest_fix_m": far,
     "profile": header.profile,

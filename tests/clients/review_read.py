@@ -32,6 +32,7 @@ last_rmse = {}
 image_is_png = False
 grid = None
 schemas = {}
+lanelet2_entities = None
 with open(sys.argv[1], "rb") as f:
     reader = make_reader(f, validate_crcs=True)
     summary = reader.get_summary()
@@ -50,6 +51,8 @@ with open(sys.argv[1], "rb") as f:
                 keys = {kv.key for kv in entity.metadata}
                 if not entity.texts or entity.texts[0].text != entity.id or "class" not in keys:
                     unlabelled_road_users += 1
+        elif channel.topic == "/map/lanelet2":
+            lanelet2_entities = len(SceneUpdate.FromString(data).entities)
         elif channel.topic == "/prediction/scene":
             for entity in SceneUpdate.FromString(data).entities:
                 predictions += 1
@@ -111,5 +114,6 @@ print(json.dumps({
     "last_running_rmse": last_rmse,
     "image_is_png": image_is_png,
     "grid": grid,
+    "lanelet2_entities": lanelet2_entities,
     "chunk_compression": sorted({c.compression for c in summary.chunk_indexes}),
 }))

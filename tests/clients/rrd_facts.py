@@ -2,7 +2,8 @@
 store's application and recording ids, whether the zones' labels are shown explicitly, and,
 for road user TRACK, on the frame timeline the frames that draw its prediction by MODEL
 (`/world/predictions/MODEL/TRACK`, MODEL `3d-a` unless given) and those that clear it (a
-Clear on that entity). Prints JSON.
+Clear on that entity), and the number of line strips the Lanelet2 map draws
+(`/world/lanelet2`, null without one). Prints JSON.
 
 TRACK `all` takes every road user's prediction and clears.
 
@@ -23,6 +24,7 @@ stores = [
     for s in reader.recordings()
 ]
 zone_labels_shown = None
+lanelet2_strips = None
 mean_frames = []
 clear_frames = []
 for chunk in reader.stream():
@@ -30,7 +32,9 @@ for chunk in reader.stream():
     batch = chunk.to_record_batch()
     names = batch.schema.names
     frames = batch.column(names.index("frame")).to_pylist() if "frame" in names else []
-    if path == "/world/zones" and "LineStrips2D:show_labels" in names:
+    if path == "/world/lanelet2" and "LineStrips2D:strips" in names:
+        lanelet2_strips = len(batch.column(names.index("LineStrips2D:strips")).to_pylist()[0])
+    elif path == "/world/zones" and "LineStrips2D:show_labels" in names:
         zone_labels_shown = batch.column(names.index("LineStrips2D:show_labels")).to_pylist()[0][0]
     elif track == "all" and path.startswith(predictions):
         if "LineStrips2D:strips" in names:
@@ -45,6 +49,7 @@ for chunk in reader.stream():
 print(json.dumps({
     "stores": stores,
     "zone_labels_shown": zone_labels_shown,
+    "lanelet2_strips": lanelet2_strips,
     "mean_frames": sorted(mean_frames),
     "clear_frames": sorted(clear_frames),
 }))

@@ -39,7 +39,7 @@ fn png(width: u32, height: u32) -> Vec<u8> {
 /// Three road users of 40 frames each in `dataset`'s files, recording 01 at location 2, in
 /// `root/<name>-dataset-v1.0/data/`; returns the dataset folder. `crlf` writes CRLF line
 /// endings.
-fn write_dataset(root: &Path, name: &str, crlf: bool) -> PathBuf {
+pub fn write_dataset(root: &Path, name: &str, crlf: bool) -> PathBuf {
     let folder = root.join(format!("{name}-dataset-v1.0"));
     let data = folder.join("data");
     std::fs::create_dir_all(&data).unwrap();

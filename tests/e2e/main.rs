@@ -5,6 +5,7 @@ mod bag;
 mod clients;
 mod dataset;
 mod inspect;
+mod lanelet2;
 mod levelx;
 mod model;
 mod replay;

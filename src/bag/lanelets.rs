@@ -1,0 +1,94 @@
+//! A recording's Lanelet2 map as a Foxglove scene: one entity per line string, styled by its
+//! type, with its way id in the entity's metadata.
+
+use foxglove::schemas::{
+    KeyValuePair, LinePrimitive, Point3, SceneEntity, SceneUpdate, line_primitive,
+};
+
+use super::scene::{SITE_FRAME, color, timestamp};
+use crate::round::RecordingMeta;
+use crate::site::lanelet2::{BoundaryStyle, Georeference, Lanelet2Map, dashes};
+use crate::style::{LANE_DASH_M, lane_marking};
+
+/// Where a RounD recording's local frame lies on the earth.
+pub fn georeference(meta: &RecordingMeta) -> Georeference {
+    Georeference {
+        lat_deg: meta.lat_location_deg,
+        lon_deg: meta.lon_location_deg,
+        x_utm_origin_m: meta.x_utm_origin_m,
+        y_utm_origin_m: meta.y_utm_origin_m,
+    }
+}
+
+/// Where a highD, inD, exiD or uniD recording's local frame lies on the earth, from its
+/// recordingMeta (`None` where it lacks latLocation, lonLocation, xUtmOrigin or yUtmOrigin,
+/// as highD's does).
+pub fn family_georeference(recording: &crate::levelx::FamilyRecording) -> Option<Georeference> {
+    Some(Georeference {
+        lat_deg: recording.meta_number("latLocation")?,
+        lon_deg: recording.meta_number("lonLocation")?,
+        x_utm_origin_m: recording.meta_number("xUtmOrigin")?,
+        y_utm_origin_m: recording.meta_number("yUtmOrigin")?,
+    })
+}
+
+/// The map's line strings, once at time 0 (dashed markings as dashes).
+pub fn lanelet2_scene(map: &Lanelet2Map) -> SceneUpdate {
+    let point = |p: [f64; 2]| Point3 {
+        x: p[0],
+        y: p[1],
+        z: 0.015,
+    };
+    let entities = map
+        .boundaries
+        .iter()
+        .map(|boundary| {
+            let (rgb, alpha, width_m) = lane_marking(boundary.style);
+            let (kind, points) = match boundary.style {
+                BoundaryStyle::Dashed => (
+                    line_primitive::Type::LineList,
+                    dashes(&boundary.points_m, LANE_DASH_M.0, LANE_DASH_M.1)
+                        .iter()
+                        .flat_map(|dash| dash.windows(2).flatten().copied())
+                        .map(point)
+                        .collect(),
+                ),
+                _ => (
+                    line_primitive::Type::LineStrip,
+                    boundary.points_m.iter().copied().map(point).collect(),
+                ),
+            };
+            SceneEntity {
+                timestamp: Some(timestamp(0)),
+                frame_id: SITE_FRAME.into(),
+                id: format!("lanelet2/{}", boundary.way_id),
+                frame_locked: true,
+                metadata: vec![
+                    KeyValuePair {
+                        key: "way".into(),
+                        value: boundary.way_id.to_string(),
+                    },
+                    KeyValuePair {
+                        key: "style".into(),
+                        value: format!("{:?}", boundary.style).to_lowercase(),
+                    },
+                ],
+                lines: vec![LinePrimitive {
+                    r#type: kind as i32,
+                    pose: None,
+                    thickness: width_m,
+                    scale_invariant: false,
+                    points,
+                    color: Some(color(rgb, f64::from(alpha) / 255.0)),
+                    colors: vec![],
+                    indices: vec![],
+                }],
+                ..Default::default()
+            }
+        })
+        .collect();
+    SceneUpdate {
+        deletions: vec![],
+        entities,
+    }
+}

@@ -1,0 +1,950 @@
+//! A location's Lanelet2 map (RounD v1.1's `maps/lanelets/`, and the same folder in the other
+//! levelX datasets): its lane boundaries, placed in a recording's local frame for drawing.
+//!
+//! The file format is Lanelet2's OSM XML (fzi-forschungszentrum-informatik/Lanelet2,
+//! `lanelet2_io`, and its map specification `LaneletPrimitives.md`): `<node id lat lon>`
+//! points, `<way>` line strings of `<nd ref>` with `type`/`subtype` tags (`line_thin` +
+//! `dashed`, `curbstone`, `virtual`, ...), and `<relation>`s tagged `type=lanelet` whose
+//! `left`/`right` way members bound a lane. What roundview draws is every line string that
+//! bounds a lanelet or carries a `type` tag, styled by its type and subtype.
+//!
+//! Where the maps lie in a dataset folder follows lxd-io 0.4.10 (`Dataset._explore_maps_dir`,
+//! `_find_lanelet2_maps`): `maps/lanelet2/`, `maps/lanelets/` or `maps/lanelet/`, searched
+//! recursively for `*.osm`, the location id being the trailing number of a name that starts
+//! with `location` (`location0.osm`) or else its leading number (`0_Neuweiler.osm`).
+//!
+//! Nodes carry WGS84 latitude and longitude. Two conventions of putting local coordinates
+//! into them exist, and a file does not say which it follows:
+//! - geo-referenced (the levelX maps are loaded with a `UtmProjector` at the location's
+//!   latitude and longitude by their users): UTM in the zone of the recording's
+//!   latLocation/lonLocation, minus the recording's xUtmOrigin/yUtmOrigin, is the tracks'
+//!   frame;
+//! - the origin (0, 0) convention (INTERACTION's maps, omega-prime's `MapLanelet`): UTM zone 31
+//!   of the point minus UTM zone 31 of (0, 0), northern hemisphere, is the local frame.
+//!
+//! The map is read the way that puts its nodes near the recording's local origin (the
+//! recordings' own coordinates lie within a few hundred metres of it), and is left out, with
+//! a message that says where it would lie, when neither does.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use quick_xml::events::{BytesStart, Event};
+use quick_xml::reader::Reader;
+
+/// Where a map's nodes may lie, in m from the recording's local origin, to be drawn.
+const MAX_DISTANCE_M: f64 = 2_000.0;
+
+/// Errors of reading a Lanelet2 map.
+#[derive(Debug, thiserror::Error)]
+pub enum MapError {
+    /// The file could not be read.
+    #[error("{}", path.display())]
+    Io {
+        /// The map file.
+        path: PathBuf,
+        /// The operating system's error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The file is not well-formed OSM XML, or an element lacks what the format requires.
+    #[error("{file}, line {line}: {message}")]
+    Format {
+        /// The map file's name.
+        file: String,
+        /// The line (from 1) where the problem was found.
+        line: usize,
+        /// What is wrong, and what was expected.
+        message: String,
+    },
+    /// The map parses but cannot be placed in the recording's frame.
+    #[error("{file}: {message}")]
+    Placement {
+        /// The map file's name.
+        file: String,
+        /// Why not.
+        message: String,
+    },
+}
+
+/// How a recording's local frame lies on the earth (its recordingMeta fields).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Georeference {
+    /// latLocation, degrees.
+    pub lat_deg: f64,
+    /// lonLocation, degrees.
+    pub lon_deg: f64,
+    /// xUtmOrigin, m.
+    pub x_utm_origin_m: f64,
+    /// yUtmOrigin, m.
+    pub y_utm_origin_m: f64,
+}
+
+impl Georeference {
+    /// The WGS84 latitude and longitude (degrees) of a point of the recording's local frame:
+    /// the inverse of the geo-referenced reading, to 0.1 mm (for writing maps). The utm
+    /// crate's own inverse is off by centimetres, so the forward projection is inverted by
+    /// Newton's method from it.
+    pub fn to_wgs84(&self, [x_m, y_m]: [f64; 2]) -> (f64, f64) {
+        let zone = utm::lat_lon_to_zone_number(self.lat_deg, self.lon_deg);
+        let (easting, northing) = (x_m + self.x_utm_origin_m, y_m + self.y_utm_origin_m);
+        let letter = utm::lat_to_zone_letter(self.lat_deg).unwrap_or('N');
+        let (mut lat, mut lon) = utm::wsg84_utm_to_lat_lon(easting, northing, zone, letter)
+            .unwrap_or((self.lat_deg, self.lon_deg));
+        let step = 1e-7;
+        for _ in 0..4 {
+            let [e0, n0] = northern_utm(lat, lon, zone);
+            let [e_lat, n_lat] = northern_utm(lat + step, lon, zone);
+            let [e_lon, n_lon] = northern_utm(lat, lon + step, zone);
+            let (a, b) = ((e_lat - e0) / step, (e_lon - e0) / step);
+            let (c, d) = ((n_lat - n0) / step, (n_lon - n0) / step);
+            let (de, dn) = (easting - e0, northing - n0);
+            let det = a * d - b * c;
+            lat += (d * de - b * dn) / det;
+            lon += (a * dn - c * de) / det;
+        }
+        (lat, lon)
+    }
+}
+
+/// How the nodes' latitudes and longitudes were read (see the module's documentation).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Reading {
+    /// UTM in the recording's zone minus its UTM origin.
+    Georeferenced,
+    /// UTM zone 31 minus that of (0, 0).
+    OriginZero,
+}
+
+impl Reading {
+    /// A short description, for notes and metadata.
+    pub fn describe(self) -> &'static str {
+        match self {
+            Reading::Georeferenced => "geo-referenced (UTM minus the recording's UTM origin)",
+            Reading::OriginZero => "local coordinates about latitude and longitude (0, 0)",
+        }
+    }
+}
+
+/// How a lane boundary is drawn.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BoundaryStyle {
+    /// A solid lane marking (`line_thin`/`line_thick` `solid`, `stop_line`, ...).
+    Solid,
+    /// A dashed lane marking (subtype `dashed`, `dashed_solid`, `solid_dashed`).
+    Dashed,
+    /// The edge of the road: a kerb, a road border, a guard rail, a wall or a fence.
+    Edge,
+    /// A boundary with no marking (`virtual`), or of a type roundview does not know.
+    Virtual,
+}
+
+impl BoundaryStyle {
+    fn of(kind: Option<&str>, subtype: Option<&str>) -> BoundaryStyle {
+        match (kind, subtype) {
+            (Some("curbstone" | "road_border" | "guard_rail" | "wall" | "fence"), _) => {
+                BoundaryStyle::Edge
+            }
+            (Some("virtual") | None, _) => BoundaryStyle::Virtual,
+            (_, Some(s)) if s.contains("dashed") => BoundaryStyle::Dashed,
+            (Some("line_thin" | "line_thick" | "stop_line" | "zebra_marking"), _) => {
+                BoundaryStyle::Solid
+            }
+            _ => BoundaryStyle::Virtual,
+        }
+    }
+}
+
+/// One line string of the map, in the recording's local frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Boundary {
+    /// The way's id in the file.
+    pub way_id: i64,
+    /// How it is drawn.
+    pub style: BoundaryStyle,
+    /// Its points, m.
+    pub points_m: Vec<[f64; 2]>,
+}
+
+/// A location's Lanelet2 map, as read for one recording.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Lanelet2Map {
+    /// The file's name (`location0.osm`).
+    pub file_name: String,
+    /// The file as it was read (attached to the MCAP unchanged).
+    pub osm: Vec<u8>,
+    /// How its coordinates were read.
+    pub reading: Reading,
+    /// The lanelets (`type=lanelet` relations) in the file.
+    pub lanelets: usize,
+    /// The line strings drawn.
+    pub boundaries: Vec<Boundary>,
+}
+
+impl Lanelet2Map {
+    /// Reads the map at `path` for a recording georeferenced by `georeference`.
+    pub fn load(path: &Path, georeference: &Georeference) -> Result<Lanelet2Map, MapError> {
+        let osm = std::fs::read(path).map_err(|source| MapError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let name = path.file_name().map_or_else(
+            || path.display().to_string(),
+            |n| n.to_string_lossy().into_owned(),
+        );
+        Lanelet2Map::from_osm(name, osm, georeference)
+    }
+
+    /// Reads a map from its bytes (`file_name` names it in errors).
+    pub fn from_osm(
+        file_name: String,
+        osm: Vec<u8>,
+        georeference: &Georeference,
+    ) -> Result<Lanelet2Map, MapError> {
+        let parsed = parse(&file_name, &osm)?;
+        let (reading, points) = place(&file_name, &parsed, georeference)?;
+        let mut referenced: Vec<i64> = parsed
+            .lanelets
+            .iter()
+            .flat_map(|l| [l.left, l.right])
+            .collect();
+        referenced.sort_unstable();
+        let mut boundaries = Vec::new();
+        for way in &parsed.ways {
+            let bounds_lanelet = referenced.binary_search(&way.id).is_ok();
+            if way.nodes.len() < 2 || !(bounds_lanelet || way.kind.is_some()) {
+                continue;
+            }
+            let mut points_m = Vec::with_capacity(way.nodes.len());
+            for node in &way.nodes {
+                let Some(point) = points.get(node) else {
+                    return Err(MapError::Format {
+                        file: file_name,
+                        line: way.line,
+                        message: format!(
+                            "way {} refers to node {node}, which the file does not define",
+                            way.id
+                        ),
+                    });
+                };
+                points_m.push(*point);
+            }
+            boundaries.push(Boundary {
+                way_id: way.id,
+                style: BoundaryStyle::of(way.kind.as_deref(), way.subtype.as_deref()),
+                points_m,
+            });
+        }
+        Ok(Lanelet2Map {
+            file_name,
+            osm,
+            reading,
+            lanelets: parsed.lanelets.len(),
+            boundaries,
+        })
+    }
+
+    /// One line describing the map, for `convert`'s and `inspect`'s notes.
+    pub fn summary(&self) -> String {
+        let plural = |n: usize, one: &str, many: &str| match n {
+            1 => format!("1 {one}"),
+            n => format!("{n} {many}"),
+        };
+        format!(
+            "Lanelet2 map {}: {}, {}, read as {}",
+            self.file_name,
+            plural(self.lanelets, "lanelet", "lanelets"),
+            plural(self.boundaries.len(), "line string", "line strings"),
+            self.reading.describe()
+        )
+    }
+}
+
+/// The dashes of a dashed line: polylines `dash_m` long along it, one every
+/// `dash_m + gap_m`, from its first point; a dash follows the line round its vertices.
+pub fn dashes(points: &[[f64; 2]], dash_m: f64, gap_m: f64) -> Vec<Vec<[f64; 2]>> {
+    let period = dash_m + gap_m;
+    let mut out = Vec::new();
+    let mut current: Vec<[f64; 2]> = Vec::new();
+    // Distance along the line at the start of the segment, and the dash being looked at.
+    let (mut along, mut k) = (0.0, 0.0);
+    for pair in points.windows(2) {
+        let ([x0, y0], [x1, y1]) = (pair[0], pair[1]);
+        let length = (x1 - x0).hypot(y1 - y0);
+        if length <= 0.0 {
+            continue;
+        }
+        let end = along + length;
+        let at = |s: f64| {
+            let t = (s - along) / length;
+            [x0 + t * (x1 - x0), y0 + t * (y1 - y0)]
+        };
+        let mut s = along;
+        loop {
+            let start = k * period;
+            let dash_end = start + dash_m;
+            s = s.max(start);
+            if s >= end {
+                break;
+            }
+            if s >= dash_end {
+                k += 1.0;
+                continue;
+            }
+            if current.is_empty() {
+                current.push(at(s));
+            }
+            if dash_end > end {
+                current.push(at(end));
+                break;
+            }
+            current.push(at(dash_end));
+            out.push(std::mem::take(&mut current));
+            s = dash_end;
+        }
+        along = end;
+    }
+    if current.len() >= 2 {
+        out.push(current);
+    }
+    out
+}
+
+/// The Lanelet2 map of location `location_id` in the dataset folder that holds `data_dir`,
+/// where there is one, and any note about the search (several maps for one location).
+pub fn find(data_dir: &Path, location_id: u32) -> (Option<PathBuf>, Vec<String>) {
+    let mut roots = vec![data_dir.to_path_buf()];
+    if let Some(parent) = data_dir
+        .parent()
+        .filter(|_| data_dir.file_name().is_some_and(|n| n == "data"))
+    {
+        roots.insert(0, parent.to_path_buf());
+    }
+    let mut found = Vec::new();
+    for root in roots {
+        for dir in ["lanelet2", "lanelets", "lanelet"] {
+            collect_osm(&root.join("maps").join(dir), &mut found);
+        }
+        if !found.is_empty() {
+            break;
+        }
+    }
+    found.sort();
+    let mut matching = found
+        .into_iter()
+        .filter(|p| osm_location(p) == Some(location_id));
+    let first = matching.next();
+    let others: Vec<String> = matching.map(|p| p.display().to_string()).collect();
+    let notes = match (&first, others.is_empty()) {
+        (Some(first), false) => vec![format!(
+            "several Lanelet2 maps for location {location_id}: used {}, not {}",
+            first.display(),
+            others.join(", ")
+        )],
+        _ => Vec::new(),
+    };
+    (first, notes)
+}
+
+fn collect_osm(dir: &Path, found: &mut Vec<PathBuf>) {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let path = entry.path();
+        if path.is_dir() {
+            collect_osm(&path, found);
+        } else if path.extension().is_some_and(|e| e == "osm") {
+            found.push(path);
+        }
+    }
+}
+
+/// The location id a map file's name gives (see the module's documentation).
+fn osm_location(path: &Path) -> Option<u32> {
+    let stem = path.file_stem()?.to_str()?;
+    let digits: String = match stem.strip_prefix("location") {
+        Some(rest) => {
+            let tail: Vec<char> = rest
+                .chars()
+                .rev()
+                .take_while(char::is_ascii_digit)
+                .collect();
+            tail.into_iter().rev().collect()
+        }
+        None => stem.chars().take_while(char::is_ascii_digit).collect(),
+    };
+    digits.parse().ok()
+}
+
+/// What is read of the file: nodes, ways and lanelets.
+struct Parsed {
+    nodes: HashMap<i64, (f64, f64)>,
+    ways: Vec<Way>,
+    lanelets: Vec<Lanelet>,
+}
+
+struct Way {
+    id: i64,
+    line: usize,
+    nodes: Vec<i64>,
+    kind: Option<String>,
+    subtype: Option<String>,
+}
+
+struct Lanelet {
+    left: i64,
+    right: i64,
+}
+
+/// The element being read: tags and members go to it.
+enum Open {
+    None,
+    Way(Way),
+    Relation {
+        line: usize,
+        id: i64,
+        is_lanelet: bool,
+        left: Option<i64>,
+        right: Option<i64>,
+    },
+}
+
+fn parse(file: &str, osm: &[u8]) -> Result<Parsed, MapError> {
+    let text = std::str::from_utf8(osm).map_err(|e| MapError::Format {
+        file: file.to_string(),
+        line: line_of(osm, e.valid_up_to()),
+        message: "not UTF-8 text (OSM XML is UTF-8)".into(),
+    })?;
+    let mut reader = Reader::from_str(text);
+    let mut parsed = Parsed {
+        nodes: HashMap::new(),
+        ways: Vec::new(),
+        lanelets: Vec::new(),
+    };
+    let mut open = Open::None;
+    let mut saw_root = false;
+    loop {
+        let at = reader.buffer_position() as usize;
+        let event = reader.read_event().map_err(|e| MapError::Format {
+            file: file.to_string(),
+            line: line_of(osm, reader.error_position() as usize),
+            message: format!("not well-formed XML: {e}"),
+        })?;
+        let line = line_of(osm, at);
+        let fail = |message: String| MapError::Format {
+            file: file.to_string(),
+            line,
+            message,
+        };
+        let (e, self_closing) = match event {
+            Event::Start(e) => (e, false),
+            Event::Empty(e) => (e, true),
+            Event::End(e) => {
+                if holds_children(e.local_name().as_ref()) {
+                    close(file, &mut open, &mut parsed)?;
+                }
+                continue;
+            }
+            Event::Eof => break,
+            _ => continue,
+        };
+        let attributes = Attributes::of(&e, &reader).map_err(fail)?;
+        let name = e.local_name();
+        match name.as_ref() {
+            b"osm" => saw_root = true,
+            b"node" => {
+                let id = attributes.integer("id").map_err(fail)?;
+                let lat = attributes.float("lat").map_err(fail)?;
+                let lon = attributes.float("lon").map_err(fail)?;
+                if !(-90.0..=90.0).contains(&lat) || !(-180.0..=180.0).contains(&lon) {
+                    return Err(fail(format!(
+                        "node {id}: lat {lat}, lon {lon} is not a WGS84 position"
+                    )));
+                }
+                parsed.nodes.insert(id, (lat, lon));
+            }
+            b"way" => {
+                open = Open::Way(Way {
+                    id: attributes.integer("id").map_err(fail)?,
+                    line,
+                    nodes: Vec::new(),
+                    kind: None,
+                    subtype: None,
+                });
+            }
+            b"relation" => {
+                open = Open::Relation {
+                    line,
+                    id: attributes.integer("id").map_err(fail)?,
+                    is_lanelet: false,
+                    left: None,
+                    right: None,
+                };
+            }
+            b"nd" => {
+                if let Open::Way(way) = &mut open {
+                    way.nodes.push(attributes.integer("ref").map_err(fail)?);
+                }
+            }
+            b"tag" => {
+                let key = attributes.text("k").map_err(fail)?;
+                let value = attributes.text("v").map_err(fail)?;
+                match (&mut open, key) {
+                    (Open::Way(way), "type") => way.kind = Some(value.to_string()),
+                    (Open::Way(way), "subtype") => way.subtype = Some(value.to_string()),
+                    (Open::Relation { is_lanelet, .. }, "type") => {
+                        *is_lanelet = value == "lanelet";
+                    }
+                    _ => {}
+                }
+            }
+            b"member" => {
+                if let Open::Relation { left, right, .. } = &mut open {
+                    let is_way = attributes.text("type").map_err(fail)? == "way";
+                    match attributes.text("role").map_err(fail)? {
+                        "left" if is_way => {
+                            *left = Some(attributes.integer("ref").map_err(fail)?);
+                        }
+                        "right" if is_way => {
+                            *right = Some(attributes.integer("ref").map_err(fail)?);
+                        }
+                        _ => {}
+                    }
+                }
+            }
+            _ => {}
+        }
+        // A self-closing way or relation (`<way id="1"/>`) has nothing inside.
+        if self_closing && holds_children(name.as_ref()) {
+            close(file, &mut open, &mut parsed)?;
+        }
+    }
+    if !saw_root {
+        return Err(MapError::Format {
+            file: file.to_string(),
+            line: 1,
+            message: "no <osm> element: not an OSM XML file".into(),
+        });
+    }
+    Ok(parsed)
+}
+
+/// Whether an element holds tags or members (ways and relations).
+fn holds_children(name: &[u8]) -> bool {
+    matches!(name, b"way" | b"relation")
+}
+
+fn close(file: &str, open: &mut Open, parsed: &mut Parsed) -> Result<(), MapError> {
+    match std::mem::replace(open, Open::None) {
+        Open::None => {}
+        Open::Way(way) => parsed.ways.push(way),
+        Open::Relation {
+            line,
+            id,
+            is_lanelet: true,
+            left,
+            right,
+        } => match (left, right) {
+            (Some(left), Some(right)) => parsed.lanelets.push(Lanelet { left, right }),
+            _ => {
+                return Err(MapError::Format {
+                    file: file.to_string(),
+                    line,
+                    message: format!(
+                        "lanelet {id} lacks its left or right way member \
+                         (<member type=\"way\" role=\"left\"/\"right\">)"
+                    ),
+                });
+            }
+        },
+        Open::Relation { .. } => {}
+    }
+    Ok(())
+}
+
+/// An element's attributes, unescaped.
+struct Attributes {
+    values: Vec<(String, String)>,
+    name: String,
+}
+
+impl Attributes {
+    fn of(e: &BytesStart<'_>, reader: &Reader<&[u8]>) -> Result<Attributes, String> {
+        let name = String::from_utf8_lossy(e.local_name().as_ref()).into_owned();
+        let mut values = Vec::new();
+        for attribute in e.attributes() {
+            let attribute = attribute.map_err(|err| format!("<{name}>: {err}"))?;
+            let key = String::from_utf8_lossy(attribute.key.local_name().as_ref()).into_owned();
+            let value = attribute
+                .decode_and_unescape_value(reader.decoder())
+                .map_err(|err| format!("<{name}> attribute {key}: {err}"))?;
+            values.push((key, value.into_owned()));
+        }
+        Ok(Attributes { values, name })
+    }
+
+    fn text(&self, key: &str) -> Result<&str, String> {
+        self.values
+            .iter()
+            .find(|(k, _)| k == key)
+            .map(|(_, v)| v.as_str())
+            .ok_or_else(|| format!("<{}> lacks its {key} attribute", self.name))
+    }
+
+    fn integer(&self, key: &str) -> Result<i64, String> {
+        let text = self.text(key)?;
+        text.trim()
+            .parse()
+            .map_err(|_| format!("<{}> {key}=\"{text}\" is not an integer id", self.name))
+    }
+
+    fn float(&self, key: &str) -> Result<f64, String> {
+        let text = self.text(key)?;
+        text.trim()
+            .parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite())
+            .ok_or_else(|| format!("<{}> {key}=\"{text}\" is not a number", self.name))
+    }
+}
+
+fn line_of(bytes: &[u8], offset: usize) -> usize {
+    1 + bytes[..offset.min(bytes.len())]
+        .iter()
+        .filter(|&&b| b == b'\n')
+        .count()
+}
+
+/// Every node in the recording's local frame, read the first way that puts them near its
+/// origin.
+fn place(
+    file: &str,
+    parsed: &Parsed,
+    georeference: &Georeference,
+) -> Result<(Reading, HashMap<i64, [f64; 2]>), MapError> {
+    if parsed.nodes.is_empty() {
+        return Err(MapError::Placement {
+            file: file.to_string(),
+            message: "no nodes: nothing to draw".into(),
+        });
+    }
+    let zone = utm::lat_lon_to_zone_number(georeference.lat_deg, georeference.lon_deg);
+    let zero = northern_utm(0.0, 0.0, 31);
+    let project = |reading: Reading, lat: f64, lon: f64| match reading {
+        Reading::Georeferenced => {
+            let [e, n] = northern_utm(lat, lon, zone);
+            [
+                e - georeference.x_utm_origin_m,
+                n - georeference.y_utm_origin_m,
+            ]
+        }
+        Reading::OriginZero => {
+            let [e, n] = northern_utm(lat, lon, 31);
+            [e - zero[0], n - zero[1]]
+        }
+    };
+    let mut distances = Vec::new();
+    for reading in [Reading::Georeferenced, Reading::OriginZero] {
+        let points: HashMap<i64, [f64; 2]> = parsed
+            .nodes
+            .iter()
+            .map(|(&id, &(lat, lon))| (id, project(reading, lat, lon)))
+            .collect();
+        let farthest = points
+            .values()
+            .map(|p| p[0].hypot(p[1]))
+            .fold(0.0, f64::max);
+        if farthest <= MAX_DISTANCE_M {
+            return Ok((reading, points));
+        }
+        let nearest = points
+            .values()
+            .map(|p| p[0].hypot(p[1]))
+            .fold(f64::INFINITY, f64::min);
+        distances.push(nearest);
+    }
+    Err(MapError::Placement {
+        file: file.to_string(),
+        message: format!(
+            "its nodes lie {:.1} km from the recording's origin read as geo-referenced \
+             (UTM zone {zone} minus xUtmOrigin/yUtmOrigin) and {:.1} km read about (0, 0); \
+             within {:.0} km was expected: not this location's map?",
+            distances[0] / 1e3,
+            distances[1] / 1e3,
+            MAX_DISTANCE_M / 1e3
+        ),
+    })
+}
+
+/// UTM easting and northing of a point in `zone`, northern hemisphere (negative northings
+/// south of the equator, as Lanelet2's `UtmProjector` gives them for an origin north of it).
+fn northern_utm(lat: f64, lon: f64, zone: u8) -> [f64; 2] {
+    // The utm crate adds the southern false northing at latitudes <= 0; northings are odd
+    // in latitude and eastings even, so the southern half is the mirror of the northern.
+    let (northing, easting, _) = utm::to_utm_wgs84(lat.abs().max(f64::MIN_POSITIVE), lon, zone);
+    [easting, northing.copysign(lat)]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Neuweiler's recordingMeta georeference (as `synth` writes it).
+    fn neuweiler() -> Georeference {
+        let site = crate::site::Site::neuweiler();
+        Georeference {
+            lat_deg: site.lat_location_deg,
+            lon_deg: site.lon_location_deg,
+            x_utm_origin_m: site.x_utm_origin_m,
+            y_utm_origin_m: site.y_utm_origin_m,
+        }
+    }
+
+    /// An OSM file with the given ways (id, type, subtype, local points) and lanelets (id,
+    /// left way, right way), its nodes geo-referenced like a levelX map.
+    fn osm(ways: &[(i64, &str, &str, Vec<[f64; 2]>)], lanelets: &[(i64, i64, i64)]) -> String {
+        let g = neuweiler();
+        let mut nodes = String::new();
+        let mut body = String::new();
+        let mut next = 1000;
+        for (id, kind, subtype, points) in ways {
+            body.push_str(&format!(
+                "  <way id=\"{id}\" visible=\"true\" version=\"1\">\n"
+            ));
+            for [x, y] in points {
+                let (lat, lon) = g.to_wgs84([*x, *y]);
+                nodes.push_str(&format!(
+                    "  <node id=\"{next}\" visible=\"true\" version=\"1\" lat=\"{lat:.11}\" lon=\"{lon:.11}\"/>\n"
+                ));
+                body.push_str(&format!("    <nd ref=\"{next}\"/>\n"));
+                next += 1;
+            }
+            body.push_str(&format!(
+                "    <tag k=\"type\" v=\"{kind}\"/>\n    <tag k=\"subtype\" v=\"{subtype}\"/>\n  </way>\n"
+            ));
+        }
+        for (id, left, right) in lanelets {
+            body.push_str(&format!(
+                "  <relation id=\"{id}\">\n    <member type=\"way\" role=\"left\" ref=\"{left}\"/>\n    \
+                 <member type=\"way\" role=\"right\" ref=\"{right}\"/>\n    \
+                 <tag k=\"type\" v=\"lanelet\"/>\n    <tag k=\"subtype\" v=\"road\"/>\n  </relation>\n"
+            ));
+        }
+        format!(
+            "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<osm version=\"0.6\" generator=\"hand\">\n{nodes}{body}</osm>\n"
+        )
+    }
+
+    fn two_lanes() -> String {
+        osm(
+            &[
+                (1, "line_thin", "solid", vec![[10.0, -20.0], [60.0, -20.0]]),
+                (2, "line_thin", "dashed", vec![[10.0, -23.5], [60.0, -23.5]]),
+                (
+                    3,
+                    "curbstone",
+                    "high",
+                    vec![[10.0, -27.0], [35.0, -27.5], [60.0, -27.0]],
+                ),
+                (4, "virtual", "", vec![[60.0, -20.0], [60.0, -27.0]]),
+            ],
+            &[(10, 1, 2), (11, 2, 3)],
+        )
+    }
+
+    #[test]
+    fn a_geo_referenced_map_lands_on_the_local_frame() {
+        let map = Lanelet2Map::from_osm(
+            "location0.osm".into(),
+            two_lanes().into_bytes(),
+            &neuweiler(),
+        )
+        .unwrap();
+        assert_eq!(map.reading, Reading::Georeferenced);
+        assert_eq!(map.lanelets, 2);
+        let styles: Vec<BoundaryStyle> = map.boundaries.iter().map(|b| b.style).collect();
+        assert_eq!(
+            styles,
+            [
+                BoundaryStyle::Solid,
+                BoundaryStyle::Dashed,
+                BoundaryStyle::Edge,
+                BoundaryStyle::Virtual
+            ]
+        );
+        let kerb = &map.boundaries[2];
+        assert_eq!(kerb.way_id, 3);
+        for (got, want) in kerb
+            .points_m
+            .iter()
+            .zip([[10.0, -27.0], [35.0, -27.5], [60.0, -27.0]])
+        {
+            assert!(
+                (got[0] - want[0]).abs() < 1e-3 && (got[1] - want[1]).abs() < 1e-3,
+                "{got:?}"
+            );
+        }
+        assert!(
+            map.summary().contains("2 lanelets, 4 line strings"),
+            "{}",
+            map.summary()
+        );
+    }
+
+    #[test]
+    fn a_map_about_latitude_and_longitude_zero_is_read_as_local() {
+        let [e0, n0] = northern_utm(0.0, 0.0, 31);
+        // The origin (0, 0) reading is the geo-referenced one about (0, 0) in zone 31.
+        let about_zero = Georeference {
+            lat_deg: 1e-9,
+            lon_deg: 1e-9,
+            x_utm_origin_m: e0,
+            y_utm_origin_m: n0,
+        };
+        let node = |id: i64, x: f64, y: f64| {
+            let (lat, lon) = about_zero.to_wgs84([x, y]);
+            format!("<node id=\"{id}\" lat=\"{lat:.12}\" lon=\"{lon:.12}\"/>")
+        };
+        let text = format!(
+            "<osm>{}{}<way id=\"5\"><nd ref=\"1\"/><nd ref=\"2\"/><tag k=\"type\" v=\"line_thick\"/>\
+             <tag k=\"subtype\" v=\"solid\"/></way></osm>",
+            node(1, 12.0, 40.0),
+            node(2, 80.0, 45.0)
+        );
+        let map = Lanelet2Map::from_osm("x.osm".into(), text.into_bytes(), &neuweiler()).unwrap();
+        assert_eq!(map.reading, Reading::OriginZero);
+        let p = &map.boundaries[0].points_m;
+        assert!(
+            (p[0][0] - 12.0).abs() < 1e-3 && (p[1][1] - 45.0).abs() < 1e-3,
+            "{p:?}"
+        );
+    }
+
+    #[test]
+    fn a_map_of_another_place_is_refused_with_its_distance() {
+        let text = "<osm><node id=\"1\" lat=\"52.5\" lon=\"13.4\"/><node id=\"2\" lat=\"52.5001\" \
+                    lon=\"13.4\"/><way id=\"3\"><nd ref=\"1\"/><nd ref=\"2\"/>\
+                    <tag k=\"type\" v=\"line_thin\"/></way></osm>";
+        let err =
+            Lanelet2Map::from_osm("berlin.osm".into(), text.into(), &neuweiler()).unwrap_err();
+        let message = err.to_string();
+        assert!(matches!(err, MapError::Placement { .. }), "{message}");
+        assert!(
+            message.starts_with("berlin.osm: its nodes lie") && message.contains(" km "),
+            "{message}"
+        );
+    }
+
+    #[test]
+    fn bad_files_name_the_line_and_what_was_expected() {
+        let cases = [
+            (
+                "<osm>\n<node id=\"1\" lat=\"48.0\" lon=\"9.0\">\n</way></osm>",
+                3,
+                "well-formed",
+            ),
+            (
+                "<osm>\n<node id=\"x\" lat=\"48\" lon=\"9\"/></osm>",
+                2,
+                "not an integer id",
+            ),
+            (
+                "<osm>\n\n<node id=\"1\" lon=\"9\"/></osm>",
+                3,
+                "lacks its lat attribute",
+            ),
+            (
+                "<osm><node id=\"1\" lat=\"95\" lon=\"9\"/></osm>",
+                1,
+                "not a WGS84 position",
+            ),
+            (
+                "<osm>\n<relation id=\"7\">\n<member type=\"way\" role=\"left\" ref=\"1\"/>\n\
+                 <tag k=\"type\" v=\"lanelet\"/></relation></osm>",
+                2,
+                "lanelet 7 lacks its left or right",
+            ),
+            (
+                "<gpx><node id=\"1\" lat=\"48\" lon=\"9\"/></gpx>",
+                1,
+                "no <osm> element",
+            ),
+        ];
+        for (text, line, expected) in cases {
+            let err = Lanelet2Map::from_osm("m.osm".into(), text.into(), &neuweiler()).unwrap_err();
+            let message = err.to_string();
+            assert!(
+                message.starts_with(&format!("m.osm, line {line}: ")) && message.contains(expected),
+                "{text:?}: {message}"
+            );
+        }
+        let missing = two_lanes().replace("<nd ref=\"1003\"/>", "<nd ref=\"99\"/>");
+        let err = Lanelet2Map::from_osm("m.osm".into(), missing.into(), &neuweiler()).unwrap_err();
+        assert!(
+            err.to_string()
+                .contains("refers to node 99, which the file does not define"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn dashes_follow_the_line_round_its_vertices() {
+        let got = dashes(&[[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]], 3.0, 6.0);
+        let want = [
+            vec![[0.0, 0.0], [3.0, 0.0]],
+            vec![[9.0, 0.0], [10.0, 0.0], [10.0, 2.0]],
+            vec![[10.0, 8.0], [10.0, 10.0]],
+        ];
+        assert_eq!(got.len(), want.len(), "{got:?}");
+        for (g, w) in got.iter().zip(want) {
+            assert_eq!(g.len(), w.len(), "{got:?}");
+            for (p, q) in g.iter().zip(w) {
+                assert!(
+                    (p[0] - q[0]).abs() < 1e-9 && (p[1] - q[1]).abs() < 1e-9,
+                    "{got:?}"
+                );
+            }
+        }
+        assert!(dashes(&[[0.0, 0.0], [0.0, 0.0]], 3.0, 6.0).is_empty());
+    }
+
+    #[test]
+    fn maps_are_found_where_lxd_io_looks_for_them() {
+        let root = std::env::temp_dir().join(format!("roundview-maps-{}", std::process::id()));
+        let data = root.join("data");
+        let lanelets = root.join("maps/lanelets");
+        std::fs::create_dir_all(&data).unwrap();
+        std::fs::create_dir_all(lanelets.join("0_Neuweiler")).unwrap();
+        std::fs::create_dir_all(lanelets.join("1_Kackertstrasse")).unwrap();
+        std::fs::create_dir_all(root.join("maps/opendrive/0_Neuweiler")).unwrap();
+        std::fs::write(lanelets.join("0_Neuweiler/location0.osm"), "<osm/>").unwrap();
+        std::fs::write(
+            lanelets.join("1_Kackertstrasse/1_kackertstrasse.osm"),
+            "<osm/>",
+        )
+        .unwrap();
+        std::fs::write(root.join("maps/opendrive/0_Neuweiler/neuweiler.xodr"), "").unwrap();
+        assert_eq!(
+            find(&data, 0).0,
+            Some(lanelets.join("0_Neuweiler/location0.osm"))
+        );
+        assert_eq!(
+            find(&data, 1).0,
+            Some(lanelets.join("1_Kackertstrasse/1_kackertstrasse.osm"))
+        );
+        assert_eq!(find(&data, 2), (None, vec![]));
+        assert_eq!(find(&root.join("elsewhere"), 0), (None, vec![]));
+        std::fs::write(lanelets.join("0_Neuweiler/location0_old.osm"), "<osm/>").unwrap();
+        assert_eq!(osm_location(Path::new("location12.osm")), Some(12));
+        assert_eq!(osm_location(Path::new("location0_old.osm")), None);
+        std::fs::write(lanelets.join("0_copy.osm"), "<osm/>").unwrap();
+        let (found, notes) = find(&data, 0);
+        assert_eq!(found, Some(lanelets.join("0_Neuweiler/location0.osm")));
+        assert!(
+            notes[0].contains("several Lanelet2 maps for location 0"),
+            "{notes:?}"
+        );
+        std::fs::remove_dir_all(&root).unwrap();
+    }
+}
