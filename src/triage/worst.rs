@@ -133,6 +133,10 @@ pub(crate) fn write(
         .display_background_png()
         .map_err(crate::replay::ReplayError::from)?
         .unwrap_or_default();
+    let lanelet2 = first
+        .bag
+        .lanelet2()
+        .map_err(crate::replay::ReplayError::from)?;
     crate::fsio::write_via_temporary(
         path,
         |tmp| {
@@ -144,6 +148,9 @@ pub(crate) fn write(
             )?;
             send_blueprint(&rec, options.live.is_some(), &names)?;
             viz::log_site(&rec, &first.site, &background)?;
+            if let Some(map) = &lanelet2 {
+                viz::log_lanelet2(&rec, map)?;
+            }
             if let Some(anchors) = models.iter().find_map(|m| m.predictor.anchors.as_ref()) {
                 viz::log_anchor_legend(&rec, &first.site, anchors)?;
             }

@@ -210,6 +210,23 @@ fn a_lanelet2_map_in_the_dataset_is_drawn_in_both_viewers() {
     // The two kerbs and the two solid lines whole, the dashed circle as its 14 dashes
     // (123.5 m of line, one 3 m dash every 9 m).
     assert_eq!(facts["lanelet2_strips"], 18, "{facts}");
+    // Triage's recording of the worst cases draws it too.
+    let triage = dir.path().join("triage");
+    run_ok(&[
+        "triage",
+        mcap.to_str().unwrap(),
+        "--model",
+        model.to_str().unwrap(),
+        "-o",
+        triage.to_str().unwrap(),
+    ]);
+    let rrd = std::fs::read_dir(&triage)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.extension().is_some_and(|e| e == "rrd"))
+        .expect("triage writes a .rrd");
+    let facts = client_json(&python, "rrd_facts.py", &[rrd.as_os_str()]);
+    assert_eq!(facts["lanelet2_strips"], 18, "{facts}");
 
     // lxd-io, which loads the maps of a levelX folder, finds the same file.
     let lxd = client_json(
