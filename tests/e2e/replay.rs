@@ -636,6 +636,10 @@ fn the_shipped_foxglove_layout_shows_what_the_files_hold() {
     }
     for path in &paths {
         let (topic, fields) = path.split_once('.').unwrap_or((path, ""));
+        // Only files of a dataset with a Lanelet2 map have it (tests/e2e/lanelet2.rs).
+        if topic == roundview::bag::LANELET2_TOPIC {
+            continue;
+        }
         let schema = topics
             .get(topic)
             .unwrap_or_else(|| panic!("{path}: no topic {topic} in either file"));
