@@ -92,6 +92,8 @@ fn peak_rss_mb() -> f64 {
 }
 
 fn main() {
+    // As `roundview convert` does at its start: the pages one run frees serve the next.
+    roundview::process::keep_freed_pages();
     let site = Site::neuweiler();
     let scratch = tempfile::tempdir().expect("temporary folder");
     let dataset: PathBuf = match std::env::args().nth(1).filter(|a| !a.starts_with("--")) {
