@@ -58,6 +58,8 @@ pub struct BagInfo {
     pub tracks: usize,
     /// The site the zones come from (`None`: roundview had no site for the location).
     pub site: Option<String>,
+    /// The Lanelet2 map drawn and how it was read (`None`: the dataset had none).
+    pub lanelet2: Option<String>,
 }
 
 impl Bag {
@@ -352,18 +354,24 @@ impl Bag {
         let channels = self.file.channel_infos();
         let mut metadata = BTreeMap::new();
         let mut site = None;
+        let mut lanelet2 = None;
         for index in &self.file.summary.metadata_indexes {
             if index.name == super::RECORDING_META_RECORD {
                 metadata = mcap::read::metadata(&self.file.data, index)
                     .map_err(self.file.fail())?
                     .metadata;
             } else if index.name == super::SOURCE_RECORD {
-                site = mcap::read::metadata(&self.file.data, index)
+                let source = mcap::read::metadata(&self.file.data, index)
                     .map_err(self.file.fail())?
-                    .metadata
-                    .get("site")
-                    .filter(|name| *name != "none")
-                    .cloned();
+                    .metadata;
+                site = source.get("site").filter(|name| *name != "none").cloned();
+                lanelet2 =
+                    source
+                        .get("lanelet2")
+                        .map(|name| match source.get("lanelet2_reading") {
+                            Some(reading) => format!("{name}, read as {reading}"),
+                            None => name.clone(),
+                        });
             }
         }
         let compression = self
@@ -389,6 +397,7 @@ impl Bag {
             chunks: (self.file.summary.chunk_indexes.len(), compression),
             tracks: self.tracks_meta()?.len(),
             site,
+            lanelet2,
         })
     }
 }

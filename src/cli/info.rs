@@ -58,6 +58,9 @@ pub fn run(args: InfoArgs) -> anyhow::Result<()> {
             roundview::round::location_label(meta.location_id)
         )?,
     }
+    if let Some(map) = &info.lanelet2 {
+        writeln!(out, "  Lanelet2 map: {map}")?;
+    }
     write_contents(&mut out, &info.channels, &info.attachments)?;
     writeln!(out, "  metadata: {}", info.metadata.join(", "))?;
     write_recording_meta(&mut out, &info.recording_meta)?;

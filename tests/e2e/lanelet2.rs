@@ -161,7 +161,8 @@ fn a_lanelet2_map_in_the_dataset_is_drawn_in_both_viewers() {
     );
     let info = run_ok(&["info", mcap.to_str().unwrap()]);
     assert!(
-        info.contains("/map/lanelet2") && info.contains("location0.osm"),
+        info.contains("/map/lanelet2")
+            && info.contains("  Lanelet2 map: location0.osm, read as geo-referenced"),
         "{info}"
     );
     let inspect = run_ok(&["inspect", dataset.path().to_str().unwrap()]);
