@@ -519,6 +519,52 @@ mod tests {
     }
 
     #[test]
+    fn other_writers_spellings_read_the_same() {
+        // JOSM's and other editors' spellings: a byte-order mark, CRLF, single quotes,
+        // attributes in another order, negative ids of objects not yet uploaded, `action`
+        // attributes, comments, <bounds>, escaped text in tags, members of other kinds.
+        let g = neuweiler();
+        let node = |id: i64, x: f64, y: f64| {
+            let (lat, lon) = g.to_wgs84([x, y]);
+            format!(
+                "  <node action='modify' lon='{lon:.11}' id='{id}' lat='{lat:.11}' visible='true'>\r\n    <tag k='ele' v='0'/>\r\n  </node>\r\n"
+            )
+        };
+        let text = format!(
+            "{BOM}<?xml version='1.0' encoding='UTF-8'?>\r\n<!-- drawn by hand -->\r\n\
+             <osm version='0.6' upload='false' generator='JOSM'>\r\n  <bounds minlat='50' minlon='6' maxlat='51' maxlon='7'/>\r\n\
+             {}{}{}\
+             <way action='modify' id='-5'>\r\n<nd ref='-1'/><nd ref='-2'/>\r\n<tag v='line_thin' k='type'/>\
+             <tag k='subtype' v='dashed'/><tag k='name' v='A &amp; B &#x27;lane&#x27;'/></way>\r\n\
+             <way id='-6'><nd ref='-2'/><nd ref='-3'/><tag k='type' v='road_border'/></way>\r\n\
+             <relation id='-7'><member role='regulatory_element' type='relation' ref='99'/>\
+             <member ref='-5' type='way' role='left'/><member type='way' role='right' ref='-6'/>\
+             <member type='node' role='left' ref='-1'/><tag k='type' v='lanelet'/></relation>\r\n</osm>\r\n",
+            node(-1, 10.0, -20.0),
+            node(-2, 40.0, -20.0),
+            node(-3, 40.0, -50.0),
+            BOM = '\u{feff}',
+        );
+        let map = Lanelet2Map::from_osm("josm.osm".into(), text.into_bytes(), &g).unwrap();
+        assert_eq!(map.lanelets, 1);
+        assert_eq!(map.reading, Reading::Georeferenced);
+        let got: Vec<(i64, BoundaryStyle, usize)> = map
+            .boundaries
+            .iter()
+            .map(|b| (b.way_id, b.style, b.points_m.len()))
+            .collect();
+        assert_eq!(
+            got,
+            [(-5, BoundaryStyle::Dashed, 2), (-6, BoundaryStyle::Edge, 2)]
+        );
+        let end = map.boundaries[1].points_m[1];
+        assert!(
+            (end[0] - 40.0).abs() < 1e-3 && (end[1] + 50.0).abs() < 1e-3,
+            "{end:?}"
+        );
+    }
+
+    #[test]
     fn a_map_of_another_place_is_refused_with_its_distance() {
         let text = "<osm><node id=\"1\" lat=\"52.5\" lon=\"13.4\"/><node id=\"2\" lat=\"52.5001\" \
                     lon=\"13.4\"/><way id=\"3\"><nd ref=\"1\"/><nd ref=\"2\"/>\
