@@ -242,12 +242,9 @@ impl Bag {
         else {
             return Ok(None);
         };
-        let name = index.name.clone();
-        let Some(osm) = self.attachment_where(|a| a.media_type == super::OSM_MEDIA_TYPE)? else {
-            return Ok(None);
-        };
+        let osm = mcap::read::attachment(&self.file.data, index).map_err(self.file.fail())?;
         let georeference = super::georeference(self.recording_meta());
-        Lanelet2Map::from_osm(name, osm, &georeference)
+        Lanelet2Map::from_osm(index.name.clone(), osm.data.into_owned(), &georeference)
             .map(Some)
             .map_err(|e| BagError::content(&self.file.path, format!("the attached {e}")))
     }

@@ -58,11 +58,9 @@ pub fn run(args: InspectArgs) -> anyhow::Result<()> {
             let mut summary = FamilySummary::of(&recording);
             summary.warnings = warnings.iter().map(ToString::to_string).collect();
             let georeference = roundview::bag::family_georeference(&recording);
-            let mut notes = Vec::new();
-            summary.lanelet2 =
-                inputs::lanelet2_map(files, recording.location_id, georeference, &mut notes)
-                    .map(|map| map.summary());
-            summary.warnings.extend(warnings_of(&notes));
+            let (map, warnings) = lanelet2_summary(files, recording.location_id, georeference);
+            summary.lanelet2 = map;
+            summary.warnings.extend(warnings);
             if args.json.text() {
                 super::print(&summary.to_string())?;
             }
@@ -74,17 +72,10 @@ pub fn run(args: InspectArgs) -> anyhow::Result<()> {
         let site = Site::for_location(recording.meta.location_id, chosen.as_ref());
         let mut summary = summarize(recording, site.as_ref(), method.acceleration_threshold_mps2);
         summary.warnings = reading.warnings.iter().map(ToString::to_string).collect();
-        let mut notes = Vec::new();
-        let georeference = roundview::bag::georeference(&recording.meta);
-        if let Some(map) = inputs::lanelet2_map(
-            files,
-            recording.meta.location_id,
-            Some(georeference),
-            &mut notes,
-        ) {
-            summary.lanelet2 = Some(map.summary());
-        }
-        summary.warnings.extend(warnings_of(&notes));
+        let georeference = Some(roundview::bag::georeference(&recording.meta));
+        let (map, warnings) = lanelet2_summary(files, recording.meta.location_id, georeference);
+        summary.lanelet2 = map;
+        summary.warnings.extend(warnings);
         if args.json.text() {
             super::print(&summary.to_string())?;
             if args.overlaps {
@@ -96,10 +87,18 @@ pub fn run(args: InspectArgs) -> anyhow::Result<()> {
     args.json.emit(&summaries)
 }
 
-/// The warnings among the notes of finding a map, without their `warning: ` prefix.
-fn warnings_of(notes: &[String]) -> Vec<String> {
-    notes
+/// The one line naming the location's Lanelet2 map, where the dataset has one that can be
+/// placed, and the warnings of finding it (without their `warning: ` prefix).
+fn lanelet2_summary(
+    files: &roundview::round::RecordingFiles,
+    location_id: u32,
+    georeference: Option<roundview::site::lanelet2::Georeference>,
+) -> (Option<String>, Vec<String>) {
+    let mut notes = Vec::new();
+    let map = inputs::lanelet2_map(files, location_id, georeference, &mut notes);
+    let warnings = notes
         .iter()
         .filter_map(|n| n.strip_prefix("warning: ").map(str::to_string))
-        .collect()
+        .collect();
+    (map.map(|m| m.summary()), warnings)
 }
