@@ -94,6 +94,23 @@ impl McapFile {
             .collect()
     }
 
+    /// The first attachment of media type `media_type`: its name and bytes.
+    pub(crate) fn attachment_of_type(
+        &self,
+        media_type: &str,
+    ) -> Result<Option<(String, Vec<u8>)>, BagError> {
+        let Some(index) = self
+            .summary
+            .attachment_indexes
+            .iter()
+            .find(|a| a.media_type == media_type)
+        else {
+            return Ok(None);
+        };
+        let attachment = mcap::read::attachment(&self.data, index).map_err(self.fail())?;
+        Ok(Some((index.name.clone(), attachment.data.into_owned())))
+    }
+
     /// The fields of the metadata record `name`, if the file has one.
     pub(crate) fn metadata(
         &self,

@@ -5,6 +5,10 @@ use foxglove::schemas::{
     KeyValuePair, LinePrimitive, Point3, SceneEntity, SceneUpdate, line_primitive,
 };
 
+use std::path::{Path, PathBuf};
+
+use super::BagError;
+use super::file::McapFile;
 use super::scene::{SITE_FRAME, color, timestamp};
 use crate::round::RecordingMeta;
 use crate::site::lanelet2::{BoundaryStyle, Georeference, Lanelet2Map, dashes};
@@ -91,4 +95,21 @@ pub fn lanelet2_scene(map: &Lanelet2Map) -> SceneUpdate {
         deletions: vec![],
         entities,
     }
+}
+
+/// The Lanelet2 map attached to the MCAP at `path` (rounD or another levelX dataset), as the
+/// path it had in the dataset folder (`maps/lanelets/0_neuweiler/location0.osm`) and its
+/// bytes, for `export` to put back; `None` where there is none, or where the name is not such
+/// a path (a file roundview did not write: nothing is written outside the output folder).
+pub fn dataset_map_file(path: &Path) -> Result<Option<(PathBuf, Vec<u8>)>, BagError> {
+    let file = McapFile::open(path)?;
+    let Some((name, osm)) = file.attachment_of_type(super::OSM_MEDIA_TYPE)? else {
+        return Ok(None);
+    };
+    let relative = PathBuf::from(&name);
+    let inside = relative.starts_with("maps")
+        && relative
+            .components()
+            .all(|c| matches!(c, std::path::Component::Normal(_)));
+    Ok(inside.then_some((relative, osm)))
 }

@@ -21,7 +21,7 @@ use std::path::PathBuf;
 
 pub use family::{FamilyInfo, export_family, family_info, is_family, write_family_mcap};
 pub(crate) use lanelets::lanelet2_scene;
-pub use lanelets::{family_georeference, georeference};
+pub use lanelets::{dataset_map_file, family_georeference, georeference};
 pub use read::{Bag, BagInfo, ChannelInfo, FrameStream};
 pub use scene::{SITE_FRAME, UTM_FRAME};
 pub(crate) use scene::{
@@ -205,5 +205,36 @@ mod tests {
             .collect();
         assert_eq!(part, (700..=800).collect::<Vec<_>>());
         assert_eq!(bag.to_recording().unwrap(), recording);
+    }
+
+    #[test]
+    fn export_restores_a_map_only_to_a_path_inside_the_dataset_folder() {
+        let site = Site::neuweiler();
+        let recording = crate::synth::test_recording(10.0, 40.0, 7);
+        let georeference = georeference(&recording.meta);
+        let (lat, lon) = georeference.to_wgs84([50.0, -40.0]);
+        let osm = format!("<osm><node id='1' lat='{lat}' lon='{lon}'/></osm>").into_bytes();
+        let dir = tempfile::tempdir().unwrap();
+        for (name, restored) in [
+            ("maps/lanelets/0_neuweiler/location0.osm", true),
+            ("maps/../../outside.osm", false),
+            ("/etc/location0.osm", false),
+            ("location0.osm", false),
+        ] {
+            let map = crate::site::lanelet2::Lanelet2Map::from_osm(
+                name.into(),
+                osm.clone(),
+                &georeference,
+            )
+            .unwrap();
+            let path = dir.path().join("r.mcap");
+            write_mcap(&recording, Some(&site), Some(&map), &path, &mut |_, _| {}).unwrap();
+            let found = dataset_map_file(&path).unwrap();
+            assert_eq!(found.is_some(), restored, "{name}");
+            if let Some((relative, bytes)) = found {
+                assert_eq!((relative.to_str().unwrap(), &bytes), (name, &osm));
+            }
+            assert_eq!(Bag::open(&path).unwrap().lanelet2().unwrap(), Some(map));
+        }
     }
 }

@@ -233,18 +233,11 @@ impl Bag {
     /// The location's Lanelet2 map the recording was converted with, placed in its frame, if
     /// one is attached.
     pub fn lanelet2(&self) -> Result<Option<Lanelet2Map>, BagError> {
-        let Some(index) = self
-            .file
-            .summary
-            .attachment_indexes
-            .iter()
-            .find(|a| a.media_type == super::OSM_MEDIA_TYPE)
-        else {
+        let Some((name, osm)) = self.file.attachment_of_type(super::OSM_MEDIA_TYPE)? else {
             return Ok(None);
         };
-        let osm = mcap::read::attachment(&self.file.data, index).map_err(self.file.fail())?;
         let georeference = super::georeference(self.recording_meta());
-        Lanelet2Map::from_osm(index.name.clone(), osm.data.into_owned(), &georeference)
+        Lanelet2Map::from_osm(name, osm, &georeference)
             .map(Some)
             .map_err(|e| BagError::content(&self.file.path, format!("the attached {e}")))
     }

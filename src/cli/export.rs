@@ -25,8 +25,9 @@ pub fn run(args: ExportArgs) -> anyhow::Result<()> {
             roundview::bag::export_family(&args.input, &args.output.join("data"))
                 .context("failed to write the files back")?;
         return super::print(&format!(
-            "wrote {dataset} recording {id:02}: {rows} rows\n  {}\n",
-            super::shown(&tracks).display()
+            "wrote {dataset} recording {id:02}: {rows} rows\n  {}\n{}",
+            super::shown(&tracks).display(),
+            export_map(&args)?
         ));
     }
     let bag = Bag::open(&args.input).context("failed to open the MCAP file")?;
@@ -36,10 +37,30 @@ pub fn run(args: ExportArgs) -> anyhow::Result<()> {
     let files = write_recording(&recording, &args.output.join("data"))
         .context("failed to write the RounD files")?;
     super::print(&format!(
-        "wrote recording {:02}: {} tracks, {} rows\n  {}\n",
+        "wrote recording {:02}: {} tracks, {} rows\n  {}\n{}",
         recording.meta.recording_id,
         recording.num_tracks(),
         recording.tracks.len(),
-        super::shown(&files.tracks).display()
+        super::shown(&files.tracks).display(),
+        export_map(&args)?
     ))
+}
+
+/// Puts the Lanelet2 map the recording was converted with back where it was in the dataset
+/// folder (`maps/...` under the output folder), byte for byte; returns the line that says so
+/// (empty without a map).
+fn export_map(args: &ExportArgs) -> anyhow::Result<String> {
+    let Some((relative, osm)) =
+        roundview::bag::dataset_map_file(&args.input).context("failed to read the MCAP file")?
+    else {
+        return Ok(String::new());
+    };
+    let path = args.output.join(relative);
+    if let Some(parent) = path.parent() {
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("failed to create {}", parent.display()))?;
+    }
+    roundview::fsio::write_atomically(&path, &osm)
+        .with_context(|| format!("failed to write {}", path.display()))?;
+    Ok(format!("  {}\n", super::shown(&path).display()))
 }

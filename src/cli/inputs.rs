@@ -241,7 +241,8 @@ pub(crate) fn lanelet2_map(
         return None;
     };
     match Lanelet2Map::load(&path, &georeference) {
-        Ok(map) => {
+        Ok(mut map) => {
+            map.file_name = roundview::site::lanelet2::dataset_relative(&path);
             notes.push(map.summary());
             Some(map)
         }

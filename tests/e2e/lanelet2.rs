@@ -118,9 +118,9 @@ fn dataset_with_map(osm: &str) -> tempfile::TempDir {
 }
 
 /// Converts `input` to `mcap`, checks that export gives recording `id`'s three files in
-/// `data` back byte for byte (the map rides along without touching them), and returns what
-/// convert printed.
-fn convert_and_export(input: &Path, mcap: &Path, data: &Path, id: &str) -> String {
+/// `data` and its map (`maps/...` beside `data`) back byte for byte, and returns what convert
+/// printed.
+fn convert_and_export(input: &Path, mcap: &Path, data: &Path, id: &str, map: &str) -> String {
     let stdout = run_ok(&[
         "convert",
         input.to_str().unwrap(),
@@ -142,6 +142,11 @@ fn convert_and_export(input: &Path, mcap: &Path, data: &Path, id: &str) -> Strin
             "{name} differs after convert -> export"
         );
     }
+    let dataset = data.parent().unwrap();
+    assert!(
+        std::fs::read(dataset.join(map)).unwrap() == std::fs::read(back.join(map)).unwrap(),
+        "{map} differs after convert -> export"
+    );
     stdout
 }
 
@@ -152,22 +157,30 @@ fn a_lanelet2_map_in_the_dataset_is_drawn_in_both_viewers() {
     let dir = tempfile::tempdir().unwrap();
     let mcap = dir.path().join("02.mcap");
     let data = dataset.path().join("data");
-    let stdout = convert_and_export(&data, &mcap, &data, "02");
+    let stdout = convert_and_export(
+        &data,
+        &mcap,
+        &data,
+        "02",
+        "maps/lanelets/0_neuweiler/location0.osm",
+    );
     assert!(
         stdout.contains(
-            "Lanelet2 map location0.osm: 3 lanelets, 5 line strings, read as geo-referenced"
+            "Lanelet2 map maps/lanelets/0_neuweiler/location0.osm: 3 lanelets, 5 line strings, read as geo-referenced"
         ),
         "{stdout}"
     );
     let info = run_ok(&["info", mcap.to_str().unwrap()]);
     assert!(
         info.contains("/map/lanelet2")
-            && info.contains("  Lanelet2 map: location0.osm, read as geo-referenced"),
+            && info.contains(
+                "  Lanelet2 map: maps/lanelets/0_neuweiler/location0.osm, read as geo-referenced"
+            ),
         "{info}"
     );
     let inspect = run_ok(&["inspect", dataset.path().to_str().unwrap()]);
     assert!(
-        inspect.contains("  Lanelet2 map location0.osm: 3 lanelets"),
+        inspect.contains("  Lanelet2 map maps/lanelets/0_neuweiler/location0.osm: 3 lanelets"),
         "{inspect}"
     );
 
@@ -200,9 +213,11 @@ fn a_lanelet2_map_in_the_dataset_is_drawn_in_both_viewers() {
     }
     let attached = seen["attachments"].as_array().unwrap();
     assert!(
-        attached.iter().any(|a| a[0] == "location0.osm"
-            && a[1] == "application/vnd.openstreetmap.data+xml"
-            && a[2] == osm.len()),
+        attached
+            .iter()
+            .any(|a| a[0] == "maps/lanelets/0_neuweiler/location0.osm"
+                && a[1] == "application/vnd.openstreetmap.data+xml"
+                && a[2] == osm.len()),
         "{attached:?}"
     );
     let review_seen = client_json(&python, "review_read.py", &[review.as_os_str()]);
@@ -310,16 +325,22 @@ fn the_other_levelx_datasets_draw_their_maps_where_they_are_geo_referenced() {
     .unwrap();
     let dir = tempfile::tempdir().unwrap();
     let mcap = dir.path().join("01.mcap");
-    let stdout = convert_and_export(&exid, &mcap, &exid.join("data"), "01");
+    let stdout = convert_and_export(
+        &exid,
+        &mcap,
+        &exid.join("data"),
+        "01",
+        "maps/lanelet2/2_aachen.osm",
+    );
     assert!(
         stdout.contains(
-            "Lanelet2 map 2_aachen.osm: 1 lanelet, 2 line strings, read as geo-referenced"
+            "Lanelet2 map maps/lanelet2/2_aachen.osm: 1 lanelet, 2 line strings, read as geo-referenced"
         ),
         "{stdout}"
     );
     let inspect = run_ok(&["inspect", exid.to_str().unwrap()]);
     assert!(
-        inspect.contains("  Lanelet2 map 2_aachen.osm: 1 lanelet"),
+        inspect.contains("  Lanelet2 map maps/lanelet2/2_aachen.osm: 1 lanelet"),
         "{inspect}"
     );
     if let Some(python) = python() {

@@ -39,6 +39,21 @@ pub fn find(data_dir: &Path, location_id: u32) -> (Option<PathBuf>, Vec<String>)
     (first, notes)
 }
 
+/// A map's path from its dataset folder on (`maps/lanelets/0_neuweiler/location0.osm`): from
+/// its last `maps` component, or its file name where it has none.
+pub fn dataset_relative(path: &Path) -> String {
+    let components: Vec<_> = path.components().collect();
+    let from = components
+        .iter()
+        .rposition(|c| c.as_os_str() == "maps")
+        .unwrap_or(components.len().saturating_sub(1));
+    components[from..]
+        .iter()
+        .map(|c| c.as_os_str().to_string_lossy())
+        .collect::<Vec<_>>()
+        .join("/")
+}
+
 fn collect_osm(dir: &Path, found: &mut Vec<PathBuf>) {
     let Ok(entries) = std::fs::read_dir(dir) else {
         return;
@@ -99,6 +114,11 @@ mod tests {
             Some(lanelets.join("1_Kackertstrasse/1_kackertstrasse.osm"))
         );
         assert_eq!(find(&data, 2), (None, vec![]));
+        assert_eq!(
+            dataset_relative(&lanelets.join("0_Neuweiler/location0.osm")),
+            "maps/lanelets/0_Neuweiler/location0.osm"
+        );
+        assert_eq!(dataset_relative(Path::new("elsewhere/x.osm")), "x.osm");
         assert_eq!(find(&root.join("elsewhere"), 0), (None, vec![]));
         std::fs::write(lanelets.join("0_Neuweiler/location0_old.osm"), "<osm/>").unwrap();
         assert_eq!(osm_location(Path::new("location12.osm")), Some(12));

@@ -32,7 +32,7 @@ mod osm;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-pub use find::find;
+pub use find::{dataset_relative, find};
 use osm::{Parsed, parse};
 
 /// Where a map's nodes may lie, in m from the recording's local origin, to be drawn.
@@ -172,7 +172,8 @@ pub struct Boundary {
 /// A location's Lanelet2 map, as read for one recording.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Lanelet2Map {
-    /// The file's name (`location0.osm`).
+    /// The file's name: its path from the dataset folder on when it was found in one
+    /// (`maps/lanelets/0_neuweiler/location0.osm`), which `export` restores.
     pub file_name: String,
     /// The file as it was read (attached to the MCAP unchanged).
     pub osm: Vec<u8>,
