@@ -62,6 +62,7 @@ pub(super) fn parse(file: &str, osm: &[u8]) -> Result<Parsed, MapError> {
     };
     let mut open = Open::None;
     let mut saw_root = false;
+    let mut lines = LineCounter::default();
     loop {
         let at = reader.buffer_position() as usize;
         let event = reader.read_event().map_err(|e| MapError::Format {
@@ -69,7 +70,7 @@ pub(super) fn parse(file: &str, osm: &[u8]) -> Result<Parsed, MapError> {
             line: line_of(osm, reader.error_position() as usize),
             message: format!("not well-formed XML: {e}"),
         })?;
-        let line = line_of(osm, at);
+        let line = lines.line_at(osm, at);
         let fail = |message: String| MapError::Format {
             file: file.to_string(),
             line,
@@ -245,6 +246,31 @@ impl Attributes {
             .filter(|v| v.is_finite())
             .ok_or_else(|| format!("<{}> {key}=\"{text}\" is not a number", self.name))
     }
+}
+
+/// The line of each element as the reader moves on, counting only the bytes since the last
+/// one (counting from the start at every element made a map of 80,000 nodes take minutes).
+#[derive(Default)]
+struct LineCounter {
+    offset: usize,
+    line: usize,
+}
+
+impl LineCounter {
+    fn line_at(&mut self, bytes: &[u8], offset: usize) -> usize {
+        let offset = offset.min(bytes.len());
+        if offset >= self.offset {
+            self.line += memchr_count(&bytes[self.offset..offset]);
+            self.offset = offset;
+        } else {
+            (self.offset, self.line) = (offset, memchr_count(&bytes[..offset]));
+        }
+        1 + self.line
+    }
+}
+
+fn memchr_count(bytes: &[u8]) -> usize {
+    bytes.iter().filter(|&&b| b == b'\n').count()
 }
 
 fn line_of(bytes: &[u8], offset: usize) -> usize {
