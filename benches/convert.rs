@@ -6,7 +6,6 @@
 
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::time::Instant;
 
 use polars::prelude::{CsvReadOptions, DataType, Field, PlSmallStr, Schema, SerReader};
 use roundview::bag::{Bag, write_mcap};
@@ -21,17 +20,8 @@ use roundview::synth::{SynthConfig, simulate};
 #[global_allocator]
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
-fn best_of<T>(runs: usize, mut f: impl FnMut() -> T) -> (f64, T) {
-    let mut best = f64::INFINITY;
-    let mut out = None;
-    for _ in 0..runs {
-        let started = Instant::now();
-        let value = f();
-        best = best.min(started.elapsed().as_secs_f64());
-        out = Some(value);
-    }
-    (best, out.expect("at least one run"))
-}
+mod common;
+use common::best_of;
 
 fn polars_parse(path: &std::path::Path) -> usize {
     let schema: Schema = TRACKS_COLUMNS

@@ -5,7 +5,6 @@
 //! (80,200 nodes, about 9 MB, larger than a roundabout's map), geo-referenced at Neuweiler.
 
 use std::fmt::Write as _;
-use std::time::Instant;
 
 use quick_xml::events::Event;
 use quick_xml::reader::Reader;
@@ -15,17 +14,8 @@ use roundview::site::lanelet2::{Georeference, Lanelet2Map};
 #[global_allocator]
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
-fn best_of<T>(runs: usize, mut f: impl FnMut() -> T) -> (f64, T) {
-    let mut best = f64::INFINITY;
-    let mut out = None;
-    for _ in 0..runs {
-        let started = Instant::now();
-        let value = f();
-        best = best.min(started.elapsed().as_secs_f64());
-        out = Some(value);
-    }
-    (best, out.expect("at least one run"))
-}
+mod common;
+use common::best_of;
 
 /// Concentric rings about the roundabout's centre, every other one dashed, neighbours
 /// paired into lanelets.
@@ -68,13 +58,7 @@ fn map(georeference: &Georeference) -> String {
 }
 
 fn main() {
-    let site = Site::neuweiler();
-    let georeference = Georeference {
-        lat_deg: site.lat_location_deg,
-        lon_deg: site.lon_location_deg,
-        x_utm_origin_m: site.x_utm_origin_m,
-        y_utm_origin_m: site.y_utm_origin_m,
-    };
+    let georeference = Site::neuweiler().georeference();
     let text = map(&georeference);
     let runs = 5;
     let (events_s, events) = best_of(runs, || {

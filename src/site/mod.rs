@@ -320,6 +320,17 @@ pub struct Site {
 }
 
 impl Site {
+    /// Where the site's recordings' local frame lies on the earth (its recordingMeta
+    /// latitude, longitude and UTM origin).
+    pub fn georeference(&self) -> lanelet2::Georeference {
+        lanelet2::Georeference {
+            lat_deg: self.lat_location_deg,
+            lon_deg: self.lon_location_deg,
+            x_utm_origin_m: self.x_utm_origin_m,
+            y_utm_origin_m: self.y_utm_origin_m,
+        }
+    }
+
     /// The embedded Neuweiler site.
     pub fn neuweiler() -> Site {
         // The embedded file is checked by the unit tests; failing here is a build defect.

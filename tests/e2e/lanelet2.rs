@@ -60,13 +60,7 @@ fn osm_of(georeference: &Georeference, ways: &[Way], lanelets: &[(i64, i64, i64)
 /// circulating lanes and the outer kerb (72-gons), the two ring lanelets, and the south
 /// arm's entry lane bounded by two solid lines.
 fn ring_map() -> String {
-    let site = Site::neuweiler();
-    let georeference = Georeference {
-        lat_deg: site.lat_location_deg,
-        lon_deg: site.lon_location_deg,
-        x_utm_origin_m: site.x_utm_origin_m,
-        y_utm_origin_m: site.y_utm_origin_m,
-    };
+    let georeference = Site::neuweiler().georeference();
     let [cx, cy] = [80.976, -46.94];
     let circle = |r: f64| -> Vec<[f64; 2]> {
         (0..=72)

@@ -390,13 +390,7 @@ mod tests {
 
     /// Neuweiler's recordingMeta georeference (as `synth` writes it).
     fn neuweiler() -> Georeference {
-        let site = crate::site::Site::neuweiler();
-        Georeference {
-            lat_deg: site.lat_location_deg,
-            lon_deg: site.lon_location_deg,
-            x_utm_origin_m: site.x_utm_origin_m,
-            y_utm_origin_m: site.y_utm_origin_m,
-        }
+        crate::site::Site::neuweiler().georeference()
     }
 
     /// An OSM file with the given ways (id, type, subtype, local points) and lanelets (id,
