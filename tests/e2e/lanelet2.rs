@@ -11,6 +11,7 @@ use roundview::site::lanelet2::Georeference;
 
 use crate::clients::{client_json, python};
 use crate::levelx::write_dataset;
+use crate::triage::triage_args;
 use crate::util::{copy_of_short_dataset, run_ok};
 
 /// A line string of a test map: way id, type, subtype, points in the recording's frame.
@@ -222,14 +223,11 @@ fn a_lanelet2_map_in_the_dataset_is_drawn_in_both_viewers() {
     assert_eq!(facts["lanelet2_strips"], 18, "{facts}");
     // Triage's recording of the worst cases draws it too.
     let triage = dir.path().join("triage");
-    run_ok(&[
-        "triage",
-        mcap.to_str().unwrap(),
-        "--model",
-        model.to_str().unwrap(),
-        "-o",
-        triage.to_str().unwrap(),
-    ]);
+    run_ok(&triage_args(
+        &mcap,
+        &triage,
+        &["--model", model.to_str().unwrap()],
+    ));
     let rrd = std::fs::read_dir(&triage)
         .unwrap()
         .map(|e| e.unwrap().path())

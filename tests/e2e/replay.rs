@@ -363,16 +363,11 @@ fn recordings_open_right_labels_shown_stale_predictions_cleared_ids_distinct() {
 
     // Triage's worst.rrd is its own application, so it keeps its own blueprint.
     let out = dir.path().join("triage");
-    run_ok(&[
-        "triage",
-        mcap.to_str().unwrap(),
-        "--model",
-        model.to_str().unwrap(),
-        "-o",
-        out.to_str().unwrap(),
-        "--top",
-        "3",
-    ]);
+    run_ok(&crate::triage::triage_args(
+        mcap,
+        &out,
+        &["--model", model.to_str().unwrap(), "--top", "3"],
+    ));
     let triage = rrd_facts(&python, &out.join("worst.rrd"), None);
     assert_eq!(triage["stores"][0]["application_id"], "roundview-triage");
     assert!(

@@ -73,7 +73,7 @@ fn reversing_car() -> &'static (tempfile::TempDir, PathBuf, u32) {
 }
 
 /// The arguments of `roundview triage INPUT -o OUT EXTRA...`.
-fn triage_args<'a>(input: &'a Path, out: &'a Path, extra: &[&'a str]) -> Vec<&'a str> {
+pub fn triage_args<'a>(input: &'a Path, out: &'a Path, extra: &[&'a str]) -> Vec<&'a str> {
     let mut args = vec![
         "triage",
         input.to_str().unwrap(),
