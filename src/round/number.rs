@@ -4,12 +4,12 @@
 /// Appends `value` with exactly 4 decimals, like `format!("{value:.4}")` (a negative value
 /// that rounds to zero keeps its sign, "-0.0000", as C's and Python's `%.4f` do).
 pub fn write_fixed4(out: &mut Vec<u8>, value: f64) {
-    let scaled = (value * 1e4).round();
-    if !value.is_finite() || scaled.abs() >= 9.0e15 {
+    let scaled = (value * 1e4).abs();
+    if !value.is_finite() || scaled >= FAST_ROUND_LIMIT {
         out.extend_from_slice(format!("{value:.4}").as_bytes());
         return;
     }
-    let units = scaled.abs() as u64;
+    let units = round_half_away(scaled);
     if value.is_sign_negative() {
         out.push(b'-');
     }
@@ -24,6 +24,17 @@ pub fn write_fixed4(out: &mut Vec<u8>, value: f64) {
         b'0' + (fraction / 10 % 10) as u8,
         b'0' + (fraction % 10) as u8,
     ]);
+}
+
+/// Below 2^52 every f64 has a fractional part that subtracting its integer part gives exactly.
+const FAST_ROUND_LIMIT: f64 = 4_503_599_627_370_496.0;
+
+/// `x.round() as u64` for `0 <= x < FAST_ROUND_LIMIT`, without the call into libm that
+/// `f64::round` costs on the baseline x86-64 target: the cast truncates, and the exact
+/// remainder decides (halves away from zero, as `round` does).
+fn round_half_away(x: f64) -> u64 {
+    let whole = x as u64;
+    whole + u64::from(x - whole as f64 >= 0.5)
 }
 
 /// Appends `value` in its shortest form that reads back exactly.
@@ -142,6 +153,30 @@ mod tests {
             1e9 + 0.12345,
         ] {
             assert_eq!(fixed4(v), format!("{v:.4}"), "{v}");
+        }
+    }
+
+    #[test]
+    fn round_half_away_is_round() {
+        let edges = [
+            0.0,
+            0.5,
+            1.5,
+            2.5,
+            0.49999999999999994,
+            1.4999999999999998,
+            4.5e15,
+        ];
+        let mut state = 0x9E37_79B9_7F4A_7C15_u64;
+        let random = (0..200_000).map(|_| {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            // Magnitudes from 1e-6 to about 1e15, fractions of every kind.
+            (state >> 11) as f64 / (1u64 << 53) as f64 * 10f64.powi((state % 22) as i32 - 6)
+        });
+        for x in edges.into_iter().chain(random) {
+            assert_eq!(round_half_away(x), x.round() as u64, "{x:e}");
         }
     }
 

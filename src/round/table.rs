@@ -93,7 +93,11 @@ impl Table {
     pub(crate) fn ints(&self, name: &str) -> Vec<i64> {
         self.frame
             .column(name)
-            .and_then(|c| c.i64().map(|a| a.into_no_null_iter().collect()))
+            .and_then(|c| {
+                c.i64().map(|a| {
+                    concat_chunks(a.len(), a.downcast_iter().map(|c| c.values().as_slice()))
+                })
+            })
             .unwrap_or_default()
     }
 
@@ -102,9 +106,8 @@ impl Table {
         self.frame
             .column(name)
             .and_then(|c| {
-                c.f64().map(|a| match a.cont_slice() {
-                    Ok(values) => values.to_vec(),
-                    Err(_) => a.into_no_null_iter().collect(),
+                c.f64().map(|a| {
+                    concat_chunks(a.len(), a.downcast_iter().map(|c| c.values().as_slice()))
                 })
             })
             .unwrap_or_default()
@@ -175,9 +178,20 @@ fn parse_with_polars(bytes: &[u8], columns: &[Column]) -> polars::prelude::Polar
     CsvReadOptions::default()
         .with_has_header(true)
         .with_schema(Some(Arc::new(schema)))
-        .with_rechunk(true)
+        // Each column is copied once, chunk by chunk, into the recording's own vectors
+        // (`Table::floats`): rechunking first would copy every column twice.
+        .with_rechunk(false)
         .into_reader_with_file_handle(Cursor::new(bytes))
         .finish()
+}
+
+/// One column's values, its parsed chunks end to end (the table has no holes: `Table::read`).
+fn concat_chunks<'a, T: Copy + 'a>(len: usize, chunks: impl Iterator<Item = &'a [T]>) -> Vec<T> {
+    let mut values = Vec::with_capacity(len);
+    for chunk in chunks {
+        values.extend_from_slice(chunk);
+    }
+    values
 }
 
 fn first_line(bytes: &[u8]) -> &[u8] {
