@@ -9,7 +9,8 @@ use std::fmt::Write as _;
 use quick_xml::events::Event;
 use quick_xml::reader::Reader;
 use roundview::site::Site;
-use roundview::site::lanelet2::{Georeference, Lanelet2Map};
+use roundview::site::lanelet2::Lanelet2Map;
+use roundview::site::wgs84::Georeference;
 
 #[global_allocator]
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;

@@ -11,7 +11,8 @@ use super::BagError;
 use super::file::McapFile;
 use super::scene::{SITE_FRAME, color, timestamp};
 use crate::round::RecordingMeta;
-use crate::site::lanelet2::{BoundaryStyle, Georeference, Lanelet2Map, dashes};
+use crate::site::lanelet2::{BoundaryStyle, Lanelet2Map, dashes};
+use crate::site::wgs84::Georeference;
 use crate::style::{LANE_DASH_M, lane_marking};
 
 /// Where a RounD recording's local frame lies on the earth.

@@ -10,6 +10,7 @@ use foxglove::schemas::{
 
 use crate::round::{Recording, RecordingMeta};
 use crate::site::Site;
+use crate::site::wgs84::LocalWgs84;
 use crate::style::{Rgb, class_color, class_height_m, location_color};
 
 /// The frame of RounD's local metric coordinates, the root of the frame tree: Foxglove's 3D
@@ -411,51 +412,38 @@ pub fn site_scene(site: &Site) -> SceneUpdate {
     }
 }
 
-/// The UTM zone of a recording, from its latitude and longitude (RounD's are in zone 32U), or
-/// `None` where they lie outside UTM's latitudes.
-pub fn utm_zone(recording: &Recording) -> Option<(u8, char)> {
-    let (lat, lon) = (
-        recording.meta.lat_location_deg,
-        recording.meta.lon_location_deg,
-    );
-    Some((
-        utm::lat_lon_to_zone_number(lat, lon),
-        utm::lat_to_zone_letter(lat)?,
-    ))
+/// How a recording's local frame converts to WGS84 ([`LocalWgs84`]), or `None` where its
+/// latLocation lies outside UTM's latitudes (80 S to 84 N).
+pub fn wgs84_of(recording: &Recording) -> Option<LocalWgs84> {
+    utm::lat_to_zone_letter(recording.meta.lat_location_deg)?;
+    Some(LocalWgs84::new(super::lanelets::georeference(
+        &recording.meta,
+    )))
 }
 
-/// Every road user of a frame as a WGS84 position for Foxglove's Map panel: its local
-/// position plus the recording's UTM origin, converted in `zone`; each fix's frame is its
-/// track id. Positions that do not convert (an origin outside the zone) are left out. (The
-/// reference that [`encode_location_fixes`] is tested against.)
+/// Every road user of a frame as a WGS84 position for Foxglove's Map panel; each fix's frame
+/// is its track id. (The reference that [`encode_location_fixes`] is tested against.)
 #[cfg(test)]
 pub(crate) fn location_fixes(
     recording: &Recording,
     rows: &[usize],
     nanos: u64,
-    (zone, letter): (u8, char),
+    wgs84: &LocalWgs84,
 ) -> foxglove::schemas::LocationFixes {
     use foxglove::schemas::{LocationFix, LocationFixes};
     let t = &recording.tracks;
-    let m = &recording.meta;
     let fixes = rows
         .iter()
-        .filter_map(|&row| {
-            let (latitude, longitude) = utm::wsg84_utm_to_lat_lon(
-                m.x_utm_origin_m + t.x_m[row],
-                m.y_utm_origin_m + t.y_m[row],
-                zone,
-                letter,
-            )
-            .ok()?;
-            Some(LocationFix {
+        .map(|&row| {
+            let (latitude, longitude) = wgs84.to_wgs84([t.x_m[row], t.y_m[row]]);
+            LocationFix {
                 timestamp: Some(timestamp(nanos)),
                 frame_id: t.track_id[row].to_string(),
                 latitude,
                 longitude,
                 altitude: 0.0,
                 ..Default::default()
-            })
+            }
         })
         .collect();
     LocationFixes { fixes }
@@ -467,26 +455,18 @@ pub fn encode_location_fixes(
     recording: &Recording,
     rows: &[usize],
     nanos: u64,
-    (zone, letter): (u8, char),
+    wgs84: &LocalWgs84,
     out: &mut Vec<u8>,
 ) {
     use wire::{bytes, double, uint};
     let t = &recording.tracks;
-    let m = &recording.meta;
     let mut time = Vec::with_capacity(16);
     uint(&mut time, 1, nanos / 1_000_000_000);
     uint(&mut time, 2, nanos % 1_000_000_000);
     let mut fix = Vec::with_capacity(64);
     let mut id = itoa_buffer();
     for &row in rows {
-        let Ok((latitude, longitude)) = utm::wsg84_utm_to_lat_lon(
-            m.x_utm_origin_m + t.x_m[row],
-            m.y_utm_origin_m + t.y_m[row],
-            zone,
-            letter,
-        ) else {
-            continue;
-        };
+        let (latitude, longitude) = wgs84.to_wgs84([t.x_m[row], t.y_m[row]]);
         fix.clear();
         double(&mut fix, 1, latitude);
         double(&mut fix, 2, longitude);
@@ -639,11 +619,11 @@ mod tests {
         let rows: Vec<usize> = (0..recording.tracks.len())
             .filter(|&r| recording.tracks.frame[r] == 100)
             .collect();
-        let zone = utm_zone(&recording).unwrap();
+        let wgs84 = wgs84_of(&recording).unwrap();
         let mut bytes = Vec::new();
-        encode_location_fixes(&recording, &rows, 4_000_000_123, zone, &mut bytes);
+        encode_location_fixes(&recording, &rows, 4_000_000_123, &wgs84, &mut bytes);
         let decoded = foxglove::schemas::LocationFixes::decode(bytes.as_slice()).unwrap();
-        let reference = location_fixes(&recording, &rows, 4_000_000_123, zone);
+        let reference = location_fixes(&recording, &rows, 4_000_000_123, &wgs84);
         assert_eq!(decoded.fixes.len(), rows.len());
         assert_eq!(decoded, reference);
     }

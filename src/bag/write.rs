@@ -240,7 +240,8 @@ struct EncodedFrame {
     messages: Vec<(u16, Vec<u8>)>,
 }
 
-/// The channels of the per-frame messages, and the UTM zone of the location fixes.
+/// The channels of the per-frame messages, and the conversion of the location fixes (none
+/// outside UTM's latitudes).
 #[derive(Clone, Copy)]
 struct FrameChannels {
     tracks: u16,
@@ -248,7 +249,7 @@ struct FrameChannels {
     road_users: u16,
     poses: u16,
     location_fixes: u16,
-    zone: Option<(u8, char)>,
+    wgs84: Option<crate::site::wgs84::LocalWgs84>,
 }
 
 fn encode_frame(
@@ -283,9 +284,9 @@ fn encode_frame(
         (channels.road_users, scene_bytes),
         (channels.poses, pose_bytes),
     ];
-    if let Some(zone) = channels.zone {
+    if let Some(wgs84) = &channels.wgs84 {
         let mut fix_bytes = Vec::with_capacity(rows.len() * 48);
-        scene::encode_location_fixes(recording, rows, nanos, zone, &mut fix_bytes);
+        scene::encode_location_fixes(recording, rows, nanos, wgs84, &mut fix_bytes);
         messages.push((channels.location_fixes, fix_bytes));
     }
     Ok(EncodedFrame { nanos, messages })
@@ -503,7 +504,7 @@ fn write_to(
             road_users: channels.road_users,
             poses: channels.poses,
             location_fixes: channels.location_fixes,
-            zone: scene::utm_zone(recording),
+            wgs84: scene::wgs84_of(recording),
         };
         scope.spawn(move || {
             for (&frame, rows) in frames.iter().zip(rows) {

@@ -13,7 +13,8 @@ use roundview::round::{
     read_recording_with, resolve_all,
 };
 use roundview::site::Site;
-use roundview::site::lanelet2::{Georeference, Lanelet2Map};
+use roundview::site::lanelet2::Lanelet2Map;
+use roundview::site::wgs84::Georeference;
 
 /// The recordings that `paths` name, restricted to `ids`.
 pub(crate) fn find(

@@ -92,7 +92,7 @@ pub fn run(args: InspectArgs) -> anyhow::Result<()> {
 fn lanelet2_summary(
     files: &roundview::round::RecordingFiles,
     location_id: u32,
-    georeference: Option<roundview::site::lanelet2::Georeference>,
+    georeference: Option<roundview::site::wgs84::Georeference>,
 ) -> (Option<String>, Vec<String>) {
     let mut notes = Vec::new();
     let map = inputs::lanelet2_map(files, location_id, georeference, &mut notes);

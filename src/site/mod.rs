@@ -6,6 +6,7 @@ pub mod lanelet2;
 mod lookup;
 mod outline;
 mod render;
+pub mod wgs84;
 
 use std::path::{Path, PathBuf};
 
@@ -322,8 +323,8 @@ pub struct Site {
 impl Site {
     /// Where the site's recordings' local frame lies on the earth (its recordingMeta
     /// latitude, longitude and UTM origin).
-    pub fn georeference(&self) -> lanelet2::Georeference {
-        lanelet2::Georeference {
+    pub fn georeference(&self) -> wgs84::Georeference {
+        wgs84::Georeference {
             lat_deg: self.lat_location_deg,
             lon_deg: self.lon_location_deg,
             x_utm_origin_m: self.x_utm_origin_m,

@@ -7,7 +7,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use roundview::site::Site;
-use roundview::site::lanelet2::Georeference;
+use roundview::site::wgs84::Georeference;
 
 use crate::clients::{client_json, python};
 use crate::levelx::write_dataset;

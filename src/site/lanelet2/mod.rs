@@ -35,6 +35,8 @@ use std::path::{Path, PathBuf};
 pub use find::{dataset_relative, find};
 use osm::{Parsed, parse};
 
+use super::wgs84::{Georeference, northern_utm};
+
 /// Where a map's nodes may lie, in m from the recording's local origin, to be drawn.
 const MAX_DISTANCE_M: f64 = 2_000.0;
 
@@ -68,46 +70,6 @@ pub enum MapError {
         /// Why not.
         message: String,
     },
-}
-
-/// How a recording's local frame lies on the earth (its recordingMeta fields).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Georeference {
-    /// latLocation, degrees.
-    pub lat_deg: f64,
-    /// lonLocation, degrees.
-    pub lon_deg: f64,
-    /// xUtmOrigin, m.
-    pub x_utm_origin_m: f64,
-    /// yUtmOrigin, m.
-    pub y_utm_origin_m: f64,
-}
-
-impl Georeference {
-    /// The WGS84 latitude and longitude (degrees) of a point of the recording's local frame:
-    /// the inverse of the geo-referenced reading, to 0.1 mm (for writing maps). The utm
-    /// crate's own inverse is off by centimetres, so the forward projection is inverted by
-    /// Newton's method from it.
-    pub fn to_wgs84(&self, [x_m, y_m]: [f64; 2]) -> (f64, f64) {
-        let zone = utm::lat_lon_to_zone_number(self.lat_deg, self.lon_deg);
-        let (easting, northing) = (x_m + self.x_utm_origin_m, y_m + self.y_utm_origin_m);
-        let letter = utm::lat_to_zone_letter(self.lat_deg).unwrap_or('N');
-        let (mut lat, mut lon) = utm::wsg84_utm_to_lat_lon(easting, northing, zone, letter)
-            .unwrap_or((self.lat_deg, self.lon_deg));
-        let step = 1e-7;
-        for _ in 0..4 {
-            let [e0, n0] = northern_utm(lat, lon, zone);
-            let [e_lat, n_lat] = northern_utm(lat + step, lon, zone);
-            let [e_lon, n_lon] = northern_utm(lat, lon + step, zone);
-            let (a, b) = ((e_lat - e0) / step, (e_lon - e0) / step);
-            let (c, d) = ((n_lat - n0) / step, (n_lon - n0) / step);
-            let (de, dn) = (easting - e0, northing - n0);
-            let det = a * d - b * c;
-            lat += (d * de - b * dn) / det;
-            lon += (a * dn - c * de) / det;
-        }
-        (lat, lon)
-    }
 }
 
 /// How the nodes' latitudes and longitudes were read (see the module's documentation).
@@ -373,15 +335,6 @@ fn place(
             MAX_DISTANCE_M / 1e3
         ),
     })
-}
-
-/// UTM easting and northing of a point in `zone`, northern hemisphere (negative northings
-/// south of the equator, as Lanelet2's `UtmProjector` gives them for an origin north of it).
-fn northern_utm(lat: f64, lon: f64, zone: u8) -> [f64; 2] {
-    // The utm crate adds the southern false northing at latitudes <= 0; northings are odd
-    // in latitude and eastings even, so the southern half is the mirror of the northern.
-    let (northing, easting, _) = utm::to_utm_wgs84(lat.abs().max(f64::MIN_POSITIVE), lon, zone);
-    [easting, northing.copysign(lat)]
 }
 
 #[cfg(test)]
