@@ -95,7 +95,10 @@ impl Table {
             .column(name)
             .and_then(|c| {
                 c.i64().map(|a| {
-                    concat_chunks(a.len(), a.downcast_iter().map(|c| c.values().as_slice()))
+                    concat_chunks(
+                        a.len(),
+                        a.downcast_iter().map(|chunk| chunk.values().as_slice()),
+                    )
                 })
             })
             .unwrap_or_default()
@@ -107,7 +110,10 @@ impl Table {
             .column(name)
             .and_then(|c| {
                 c.f64().map(|a| {
-                    concat_chunks(a.len(), a.downcast_iter().map(|c| c.values().as_slice()))
+                    concat_chunks(
+                        a.len(),
+                        a.downcast_iter().map(|chunk| chunk.values().as_slice()),
+                    )
                 })
             })
             .unwrap_or_default()
