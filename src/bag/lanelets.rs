@@ -10,32 +10,8 @@ use std::path::{Path, PathBuf};
 use super::BagError;
 use super::file::McapFile;
 use super::scene::{SITE_FRAME, color, timestamp};
-use crate::round::RecordingMeta;
 use crate::site::lanelet2::{BoundaryStyle, Lanelet2Map, dashes};
-use crate::site::wgs84::Georeference;
 use crate::style::{LANE_DASH_M, lane_marking};
-
-/// Where a RounD recording's local frame lies on the earth.
-pub fn georeference(meta: &RecordingMeta) -> Georeference {
-    Georeference {
-        lat_deg: meta.lat_location_deg,
-        lon_deg: meta.lon_location_deg,
-        x_utm_origin_m: meta.x_utm_origin_m,
-        y_utm_origin_m: meta.y_utm_origin_m,
-    }
-}
-
-/// Where a highD, inD, exiD or uniD recording's local frame lies on the earth, from its
-/// recordingMeta (`None` where it lacks latLocation, lonLocation, xUtmOrigin or yUtmOrigin,
-/// as highD's does).
-pub fn family_georeference(recording: &crate::levelx::FamilyRecording) -> Option<Georeference> {
-    Some(Georeference {
-        lat_deg: recording.meta_number("latLocation")?,
-        lon_deg: recording.meta_number("lonLocation")?,
-        x_utm_origin_m: recording.meta_number("xUtmOrigin")?,
-        y_utm_origin_m: recording.meta_number("yUtmOrigin")?,
-    })
-}
 
 /// The map's line strings, once at time 0 (dashed markings as dashes).
 pub fn lanelet2_scene(map: &Lanelet2Map) -> SceneUpdate {

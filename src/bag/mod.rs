@@ -20,8 +20,8 @@ pub mod proto;
 use std::path::PathBuf;
 
 pub use family::{FamilyInfo, export_family, family_info, is_family, write_family_mcap};
+pub use lanelets::dataset_map_file;
 pub(crate) use lanelets::lanelet2_scene;
-pub use lanelets::{dataset_map_file, family_georeference, georeference};
 pub use read::{Bag, BagInfo, ChannelInfo, FrameStream};
 pub use scene::{SITE_FRAME, UTM_FRAME};
 pub(crate) use scene::{
@@ -211,7 +211,7 @@ mod tests {
     fn export_restores_a_map_only_to_a_path_inside_the_dataset_folder() {
         let site = Site::neuweiler();
         let recording = crate::synth::test_recording(10.0, 40.0, 7);
-        let georeference = georeference(&recording.meta);
+        let georeference = recording.meta.georeference();
         let (lat, lon) = georeference.to_wgs84([50.0, -40.0]);
         let osm = format!("<osm><node id='1' lat='{lat}' lon='{lon}'/></osm>").into_bytes();
         let dir = tempfile::tempdir().unwrap();

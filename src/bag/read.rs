@@ -236,7 +236,7 @@ impl Bag {
         let Some((name, osm)) = self.file.attachment_of_type(super::OSM_MEDIA_TYPE)? else {
             return Ok(None);
         };
-        let georeference = super::georeference(self.recording_meta());
+        let georeference = self.recording_meta().georeference();
         Lanelet2Map::from_osm(name, osm, &georeference)
             .map(Some)
             .map_err(|e| BagError::content(&self.file.path, format!("the attached {e}")))

@@ -416,9 +416,7 @@ pub fn site_scene(site: &Site) -> SceneUpdate {
 /// latLocation lies outside UTM's latitudes (80 S to 84 N).
 pub fn wgs84_of(recording: &Recording) -> Option<LocalWgs84> {
     utm::lat_to_zone_letter(recording.meta.lat_location_deg)?;
-    Some(LocalWgs84::new(super::lanelets::georeference(
-        &recording.meta,
-    )))
+    Some(LocalWgs84::new(recording.meta.georeference()))
 }
 
 /// Every road user of a frame as a WGS84 position for Foxglove's Map panel; each fix's frame

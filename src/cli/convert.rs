@@ -10,9 +10,7 @@ use anyhow::Context;
 use clap::Args;
 
 use super::inputs;
-use roundview::bag::{
-    ConvertStats, family_georeference, georeference, write_family_mcap, write_mcap,
-};
+use roundview::bag::{ConvertStats, write_family_mcap, write_mcap};
 use roundview::levelx::{Dataset, detect_all};
 use roundview::round::{ReadOptions, RecordingFiles, RecordingIds, location_label};
 use roundview::site::Site;
@@ -115,7 +113,7 @@ fn convert_one(
     let lanelet2 = inputs::lanelet2_map(
         files,
         recording.meta.location_id,
-        Some(georeference(&recording.meta)),
+        Some(recording.meta.georeference()),
         &mut notes,
     );
     let stats = write_mcap(
@@ -151,7 +149,7 @@ fn convert_family(
     let lanelet2 = inputs::lanelet2_map(
         files,
         recording.location_id,
-        family_georeference(&recording),
+        recording.georeference(),
         &mut notes,
     );
     let stats = write_family_mcap(&recording, lanelet2.as_ref(), output)

@@ -57,7 +57,7 @@ pub fn run(args: InspectArgs) -> anyhow::Result<()> {
             let (recording, warnings) = inputs::read_family(files, dataset, args.strict)?;
             let mut summary = FamilySummary::of(&recording);
             summary.warnings = warnings.iter().map(ToString::to_string).collect();
-            let georeference = roundview::bag::family_georeference(&recording);
+            let georeference = recording.georeference();
             let (map, warnings) = lanelet2_summary(files, recording.location_id, georeference);
             summary.lanelet2 = map;
             summary.warnings.extend(warnings);
@@ -72,7 +72,7 @@ pub fn run(args: InspectArgs) -> anyhow::Result<()> {
         let site = Site::for_location(recording.meta.location_id, chosen.as_ref());
         let mut summary = summarize(recording, site.as_ref(), method.acceleration_threshold_mps2);
         summary.warnings = reading.warnings.iter().map(ToString::to_string).collect();
-        let georeference = Some(roundview::bag::georeference(&recording.meta));
+        let georeference = Some(recording.meta.georeference());
         let (map, warnings) = lanelet2_summary(files, recording.meta.location_id, georeference);
         summary.lanelet2 = map;
         summary.warnings.extend(warnings);

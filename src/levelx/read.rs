@@ -125,6 +125,17 @@ impl FamilyRecording {
         self.meta_field(name)?.trim().parse().ok()
     }
 
+    /// Where the recording's local frame lies on the earth, from its recordingMeta (`None`
+    /// where it lacks latLocation, lonLocation, xUtmOrigin or yUtmOrigin, as highD's does).
+    pub fn georeference(&self) -> Option<crate::site::wgs84::Georeference> {
+        Some(crate::site::wgs84::Georeference {
+            lat_deg: self.meta_number("latLocation")?,
+            lon_deg: self.meta_number("lonLocation")?,
+            x_utm_origin_m: self.meta_number("xUtmOrigin")?,
+            y_utm_origin_m: self.meta_number("yUtmOrigin")?,
+        })
+    }
+
     /// The rows of every frame with rows, in file order within a frame.
     pub fn rows_by_frame(&self) -> Vec<(u32, Vec<usize>)> {
         let mut by_frame: std::collections::BTreeMap<u32, Vec<usize>> = Default::default();

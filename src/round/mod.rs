@@ -18,6 +18,8 @@ pub(crate) mod tests;
 
 use std::ops::Range;
 
+use crate::site::wgs84::Georeference;
+
 pub use dataset::{DatasetFolder, RecordingFiles, RecordingIds, resolve_all, resolve_recordings};
 pub(crate) use error::format_error;
 pub use error::{FormatError, Problem, RoundError};
@@ -91,6 +93,16 @@ impl RecordingMeta {
     /// The last frame of the recording (frames run 0 ..= this).
     pub fn last_frame(&self) -> u32 {
         (self.duration_s * self.frame_rate_hz).round() as u32
+    }
+
+    /// Where the recording's local frame lies on the earth.
+    pub fn georeference(&self) -> Georeference {
+        Georeference {
+            lat_deg: self.lat_location_deg,
+            lon_deg: self.lon_location_deg,
+            x_utm_origin_m: self.x_utm_origin_m,
+            y_utm_origin_m: self.y_utm_origin_m,
+        }
     }
 }
 
