@@ -392,13 +392,21 @@ pub(crate) fn log_reliability(
     viz::log_reliability(rec, &first.levels, &series)
 }
 
+/// Frames between two points of a drawn history.
+const HISTORY_STRIDE_FRAMES: usize = 4;
+/// Points of a drawn history before the current one (2 s at 25 Hz).
+const HISTORY_STEPS: usize = 12;
+
 /// The 2 s history of the road user at `row`: every 4th frame back to 12 steps, oldest first.
 pub(crate) fn history(recording: &Recording, row: usize) -> Vec<[f64; 2]> {
     let t = &recording.tracks;
     let start = recording.track_rows[t.track_id[row] as usize].start;
-    (0..=12)
+    (0..=HISTORY_STEPS)
         .rev()
-        .filter_map(|k| row.checked_sub(4 * k).filter(|&q| q >= start))
+        .filter_map(|k| {
+            row.checked_sub(HISTORY_STRIDE_FRAMES * k)
+                .filter(|&q| q >= start)
+        })
         .map(|q| [t.x_m[q], t.y_m[q]])
         .collect()
 }
@@ -424,6 +432,11 @@ pub(crate) fn log_road_users(
     for &r in rows {
         let id = t.track_id[r];
         let class = recording.tracks_meta[id as usize].class;
+        // Drawn at the previous frame with its history (two points or more): its style is
+        // logged already.
+        let start = recording.track_rows[id as usize].start;
+        let styled =
+            r > start + HISTORY_STRIDE_FRAMES && previous.iter().any(|&q| t.track_id[q] == id);
         viz::log_agent(
             rec,
             &AgentBox {
@@ -434,6 +447,7 @@ pub(crate) fn log_road_users(
                 size_m: [t.length_m[r], t.width_m[r]],
             },
             &history(recording, r),
+            styled,
         )?;
     }
     Ok(gone)

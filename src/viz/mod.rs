@@ -375,28 +375,37 @@ fn box_outline(a: &AgentBox) -> Vec<[f32; 2]> {
 /// Logs one road user at the current time at [`agent_entity`]: its oriented box outline in
 /// its class's colour, labelled with its track id, and its `history` (site frame, oldest
 /// first; none when it has fewer than two points), fainter.
+///
+/// With `styled`, the outline and the history are logged alone: the colours, widths and
+/// labels logged before at this entity (the same while its history has two points or more)
+/// stay in effect, as every component does in Rerun until it is logged again or cleared. A
+/// frame's rows then carry one component instead of six, which is what the recording
+/// stream holds for every road user until its rows are flushed.
 pub fn log_agent(
     rec: &RecordingStream,
     agent: &AgentBox,
     history: &[[f64; 2]],
+    styled: bool,
 ) -> Result<(), VizError> {
-    let rgb = class_color(agent.class);
     let mut strips = vec![box_outline(agent)];
-    let mut colors = vec![rgba(rgb, 255)];
-    let mut radii = vec![0.18f32];
-    let mut labels = vec![agent.track_id.to_string()];
     if history.len() > 1 {
         strips.push(history.iter().map(|q| view_point(q[0], q[1])).collect());
-        colors.push(rgba(rgb, 170));
-        radii.push(0.12);
-        labels.push(String::new());
     }
+    let entity = agent_entity(agent.track_id);
+    if styled && strips.len() > 1 {
+        let update = LineStrips2D::update_fields().with_strips(strips);
+        return rec.log(entity, &update).map_err(rerun_error);
+    }
+    let rgb = class_color(agent.class);
+    let (colors, radii) = ([rgba(rgb, 255), rgba(rgb, 170)], [0.18f32, 0.12]);
+    let labels = [agent.track_id.to_string(), String::new()];
+    let n = strips.len();
     rec.log(
-        agent_entity(agent.track_id),
+        entity,
         &LineStrips2D::new(strips)
-            .with_colors(colors)
-            .with_radii(radii)
-            .with_labels(labels)
+            .with_colors(colors.into_iter().take(n))
+            .with_radii(radii.into_iter().take(n))
+            .with_labels(labels.into_iter().take(n))
             .with_show_labels(true)
             .with_draw_order(5.0),
     )

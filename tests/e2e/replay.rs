@@ -319,6 +319,15 @@ fn recordings_open_right_labels_shown_stale_predictions_cleared_ids_distinct() {
     replay(&rrd, &["--tracks", &ego_id]);
     let facts = rrd_facts(&python, &rrd, Some(&ego_id));
     assert_eq!(facts["zone_labels_shown"], true, "{facts}");
+    // Every road user's box and history is drawn in its colours with its label, although
+    // only its first frames log them (the rest log the outline and the history alone).
+    let drawn = facts["agents_drawn"].as_u64().unwrap();
+    assert!(drawn > 1000, "{facts}");
+    assert_eq!(facts["agents_unstyled"], 0, "{facts}");
+    assert!(
+        facts["agents_styled"].as_u64().unwrap() * 10 < drawn,
+        "{facts}"
+    );
     let means: Vec<u64> = serde_json::from_value(facts["mean_frames"].clone()).unwrap();
     let clears: Vec<u64> = serde_json::from_value(facts["clear_frames"].clone()).unwrap();
     let (last_mean, last_clear) = (means.last().copied(), clears.last().copied());
