@@ -1,23 +1,42 @@
 //! Process-wide policy for a binary that runs the predictor: its worker threads and their
-//! pinning, and keeping the pages the allocator frees. The library applies none of it by
-//! itself: `roundview`'s `main` (and the benchmarks) call these at their start, together with
-//! installing mimalloc as the global allocator, which [`keep_freed_pages`] configures.
+//! pinning, and how soon the pages the allocator frees go back to the kernel. The library
+//! applies none of it by itself: `roundview`'s `main` (and the benchmarks) call these at
+//! their start, together with installing mimalloc as the global allocator, which
+//! [`keep_freed_pages`] and [`return_freed_pages_soon`] configure.
 
 /// mimalloc's `purge_delay` option (the index of `mi_option_purge_delay` in mimalloc 3's
 /// `mimalloc.h`; libmimalloc-sys names no constant for it).
 const MI_OPTION_PURGE_DELAY: libmimalloc_sys::mi_option_t = 15;
 
-/// Keeps the pages the allocator frees instead of handing them back to the kernel after
-/// 10 ms: the predictor allocates and frees tensors of several megabytes every step, and fresh
-/// pages cost page faults and zeroing every time (10-25 % of a training step). Process wide
-/// and idempotent; the resident memory stays at its peak instead.
+/// Keeps the pages the allocator frees instead of handing them back to the kernel (after
+/// mimalloc's default delay of a second): the predictor allocates and frees tensors of
+/// several megabytes every step, and fresh pages cost page faults and zeroing every time
+/// (10-25 % of a training step). Process wide; the resident memory stays at its peak
+/// instead.
 pub fn keep_freed_pages() {
-    static ONCE: std::sync::Once = std::sync::Once::new();
-    ONCE.call_once(|| {
-        // SAFETY: mi_option_set only stores an integer option of the allocator; -1 disables
-        // purging, a documented value.
-        unsafe { libmimalloc_sys::mi_option_set(MI_OPTION_PURGE_DELAY, -1) };
-    });
+    set_purge_delay(-1);
+}
+
+/// How soon, in ms, [`return_freed_pages_soon`] hands freed pages back to the kernel.
+pub const STREAMING_PURGE_DELAY_MS: i64 = 10;
+
+/// Hands the pages the allocator frees back to the kernel after
+/// [`STREAMING_PURGE_DELAY_MS`] instead of mimalloc's default second: for the commands that
+/// stream a recording window by window (replay, triage), whose promise is memory bounded by
+/// the window. Their windows free tens of megabytes at a time, from several threads, and at
+/// a second's delay the resident memory carried the last windows' pages as well (replay of
+/// a 15-minute recording: about 245 MB resident for an 85 MB heap, against about 190 MB so,
+/// at the same speed). Process wide.
+pub fn return_freed_pages_soon() {
+    set_purge_delay(STREAMING_PURGE_DELAY_MS);
+}
+
+fn set_purge_delay(ms: i64) {
+    // SAFETY: mi_option_set only stores an integer option of the allocator, read when it
+    // next purges; -1 (never) and a delay in ms are documented values. It is not
+    // synchronised: the commands call this at their start, before they start threads that
+    // allocate.
+    unsafe { libmimalloc_sys::mi_option_set(MI_OPTION_PURGE_DELAY, ms as std::ffi::c_long) };
 }
 
 /// Fixes the worker counts candle reads and pins rayon's workers. Unless

@@ -153,6 +153,8 @@ pub fn load_models(dirs: &[PathBuf]) -> anyhow::Result<(Vec<PathBuf>, Vec<Predic
 
 /// Runs `roundview replay`.
 pub fn run(args: ReplayArgs, progress: bool) -> anyhow::Result<()> {
+    // Window by window: the pages each window frees go back to the kernel at once.
+    roundview::process::return_freed_pages_soon();
     let (dirs, predictors) = load_models(&args.model)?;
     let names = model_names(&dirs);
     let models: Vec<ReplayModel> = names

@@ -157,6 +157,8 @@ fn load(dir: &Path) -> anyhow::Result<Predictor> {
 
 /// Runs `roundview triage`.
 pub fn run(args: TriageArgs, progress: bool) -> anyhow::Result<()> {
+    // Window by window: the pages each window frees go back to the kernel at once.
+    roundview::process::return_freed_pages_soon();
     if args.top == 0 {
         anyhow::bail!("--top must be at least 1");
     }
