@@ -7,6 +7,7 @@ mod case;
 mod draw;
 mod foxglove;
 mod models;
+mod predictions;
 mod report;
 mod video;
 mod window;
@@ -22,13 +23,13 @@ pub(crate) use draw::{Drawing, log_road_users, mean_pen, model_color};
 pub use foxglove::{MODES_TOPIC, REPLAY_RECORD, RMSE_TOPIC};
 use models::recording_id;
 pub use models::{MAX_MODELS, ReplayModel, check_models};
+pub(crate) use predictions::{WindowPredictions, predict_window};
 use report::{WorstCase, WorstPaths, report_markdown};
 pub(crate) use window::{HISTORY_MARGIN_FRAMES, TrackLabels};
 
 use crate::bag::{Bag, BagError};
-use crate::dataset::SampleSet;
 use crate::metrics::Figures;
-use crate::model::{Baseline, ModelError, Prediction, Predictor};
+use crate::model::{Baseline, ModelError, Predictor};
 use crate::round::Recording;
 use crate::site::Site;
 use crate::viz::{self, VizError};
@@ -138,62 +139,9 @@ fn frame_range(
     Ok((first, last.min(last_frame)))
 }
 
-/// A window's samples and the predictions of those the options keep, frame by frame.
-pub(crate) struct WindowPredictions {
-    /// The window's samples.
-    pub set: SampleSet,
-    /// The kept samples, ordered by (frame, track id).
-    pub kept: Vec<usize>,
-    /// The batches predicted, per predictor: `batches[model][batch]`.
-    pub batches: Vec<Vec<Prediction>>,
-    /// (batch, index in it) of each kept sample.
-    pub at: Vec<(usize, usize)>,
-}
-
-/// Predicts the samples of `recording` at frames w0..=w1 that `keep` accepts, the same
-/// batches by each of `predictors` (which share the method's sample conventions; the
-/// samples are made once, with the first one's).
-pub(crate) fn predict_window(
-    predictors: &[&Predictor],
-    labels: &TrackLabels,
-    site: &Site,
-    recording: &Recording,
-    (w0, w1): (u32, u32),
-    keep: &dyn Fn(&crate::dataset::SampleMeta) -> bool,
-) -> Result<WindowPredictions, ReplayError> {
-    let Some(first) = predictors.first() else {
-        return Err(ReplayError::Options("no model to predict with".to_string()));
-    };
-    let set = labels.samples(recording, site, &first.config.method);
-    let mut kept: Vec<usize> = (0..set.len())
-        .filter(|&i| {
-            let m = &set.meta[i];
-            m.frame >= w0 && m.frame <= w1 && keep(m)
-        })
-        .collect();
-    // Samples come track by track; drawing goes frame by frame.
-    kept.sort_by_key(|&i| (set.meta[i].frame, set.meta[i].track_id));
-    let mut batches: Vec<Vec<Prediction>> = predictors.iter().map(|_| Vec::new()).collect();
-    let mut at = Vec::with_capacity(kept.len());
-    for (n, chunk) in kept.chunks(256).enumerate() {
-        let batch =
-            crate::dataset::make_batch(&set, chunk, first.device()).map_err(ModelError::from)?;
-        for (predictor, out) in predictors.iter().zip(&mut batches) {
-            out.push(predictor.predict(&batch)?);
-        }
-        at.extend((0..chunk.len()).map(|b| (n, b)));
-    }
-    Ok(WindowPredictions {
-        set,
-        kept,
-        batches,
-        at,
-    })
-}
-
 /// What [`for_each_window`] calls with each window: its recording, the whole-track labels,
 /// its frames and its predictions.
-type WindowVisitor<'a> = dyn FnMut(&Recording, &TrackLabels, (u32, u32), WindowPredictions) -> Result<(), ReplayError>
+type WindowVisitor<'a> = dyn FnMut(&Recording, &TrackLabels, (u32, u32), WindowPredictions<'_>) -> Result<(), ReplayError>
     + 'a;
 
 /// Walks the replay's frames window by window: `visit` gets each window's recording, its
@@ -270,14 +218,18 @@ pub(crate) fn measure_into(
         &[predictor],
         options,
         progress,
-        &mut |recording, labels, _, p| {
+        &mut |recording, labels, _, mut p| {
             let context = Context {
                 recording,
                 labels,
                 site,
             };
-            for (&i, &(batch, b)) in p.kept.iter().zip(&p.at) {
-                measure.add(&context, &p.set, i, &p.batches[0][batch], b);
+            for range in p.batch_ranges() {
+                p.advance(range.clone())?;
+                for k in range {
+                    let (prediction, b) = p.of(0, k);
+                    measure.add(&context, &p.set, p.kept[k], prediction, b);
+                }
             }
             Ok(())
         },
@@ -491,7 +443,7 @@ fn replay_into(
         &predictors,
         options,
         progress,
-        &mut |recording, labels, (w0, w1), p| {
+        &mut |recording, labels, (w0, w1), mut p| {
             let context = Context {
                 recording,
                 labels,
@@ -532,6 +484,7 @@ fn replay_into(
                 while k < p.kept.len() && p.set.meta[p.kept[k]].frame == frame {
                     k += 1;
                 }
+                p.advance(start..k)?;
                 let predicted_now = frame.is_multiple_of(options.rate_frames);
                 for (m, state) in states.iter_mut().enumerate() {
                     if !predicted_now {
@@ -542,8 +495,8 @@ fn replay_into(
                     let mut drawing = Drawing::new(model.name, state.mean_pen);
                     let mut frame_main = measure.model.main().empty_like("frame");
                     let mut frame_baseline = measure.baseline.empty_like("frame");
-                    for (&i, &(batch, b)) in p.kept[start..k].iter().zip(&p.at[start..k]) {
-                        let prediction = &p.batches[m][batch];
+                    for q in start..k {
+                        let (i, (prediction, b)) = (p.kept[q], p.of(m, q));
                         let measured = measure.add(&context, &p.set, i, prediction, b);
                         frame_main.add(&measured.mixture, &[], &measured.truth, &measured.mask);
                         frame_baseline.add(

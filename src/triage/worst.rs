@@ -195,7 +195,7 @@ pub(crate) fn write(
                     .map_err(crate::replay::ReplayError::from)?;
                 let predictors: Vec<&crate::model::Predictor> =
                     models.iter().map(|m| m.predictor).collect();
-                let p = predict_window(
+                let mut p = predict_window(
                     &predictors,
                     track_labels,
                     &input.site,
@@ -245,8 +245,9 @@ pub(crate) fn write(
                     let mut drawing =
                         Drawing::new(model.name, crate::replay::mean_pen(m, models.len()));
                     let mut measure = Measure::new(model.predictor, options.baseline);
-                    for (&s, &(batch, bi)) in p.kept.iter().zip(&p.at) {
-                        let prediction = &p.batches[m][batch];
+                    p.advance(0..p.kept.len())?;
+                    for k in 0..p.kept.len() {
+                        let (s, (prediction, bi)) = (p.kept[k], p.of(m, k));
                         let measured = measure.add(&ctx, &p.set, s, prediction, bi);
                         drawing.add(model.predictor, &p.set, s, prediction, bi, &measured, 3);
                     }
