@@ -44,8 +44,8 @@ impl WindowPredictions<'_> {
             if self.batches[n].is_some() {
                 continue;
             }
-            let samples = &self.kept[n * PREDICTION_BATCH..]
-                [..PREDICTION_BATCH.min(self.kept.len() - n * PREDICTION_BATCH)];
+            let samples =
+                &self.kept[n * PREDICTION_BATCH..((n + 1) * PREDICTION_BATCH).min(self.kept.len())];
             let batch =
                 crate::dataset::make_batch(&self.set, samples, device).map_err(ModelError::from)?;
             let predicted = self
