@@ -609,8 +609,10 @@ fn replay_into(
         .collect();
     let report_md = report_markdown(&rec, &meta, &figures, &parameters, &worst)?;
     viz::log_report(&rec, viz::REPORT, &report_md)?;
-    rec.flush_blocking().map_err(viz::rerun_error)?;
-    drop(rec);
+    match rrd {
+        Some(path) => viz::finish(rec, path)?,
+        None => drop(rec),
+    }
     if let Some(review) = review {
         review.finish()?;
     }

@@ -319,7 +319,7 @@ pub(crate) fn write(
                 );
             }
             viz::log_report(&rec, CASE_LIST, &list)?;
-            rec.flush_blocking().map_err(rerun_error)?;
+            viz::finish(rec, tmp)?;
             Ok::<_, TriageError>(())
         },
         io_error(path),

@@ -7,7 +7,11 @@
 //! input writes the same file. Each road user is its own entity (`world/agents/<id>`) with its
 //! 2 s history and its prediction below it, cleared when its track ends.
 
+mod footer;
 mod lanelets;
+
+use footer::file_sink;
+pub use footer::finish;
 
 use std::path::Path;
 
@@ -87,6 +91,14 @@ pub enum VizError {
     /// The viewer could not be started.
     #[error("cannot start the Rerun viewer (`rerun` on PATH)")]
     Spawn(#[source] Box<dyn std::error::Error + Send + Sync + 'static>),
+    /// The footer could not be appended to a written .rrd.
+    #[error("{path}: cannot write the .rrd footer: {reason}")]
+    Footer {
+        /// The .rrd.
+        path: std::path::PathBuf,
+        /// Why.
+        reason: String,
+    },
     /// Nothing answers at the viewer URL.
     #[error("no Rerun viewer answers at {url} (start one with `rerun`, or pass --spawn)")]
     Connect {
@@ -166,7 +178,9 @@ pub fn create(
         .recording_name(recording_id)
         .recording_started(rerun::components::Timestamp::from(0i64));
     let rec = match live {
-        None => builder.save(path).map_err(rerun_error)?,
+        None => builder
+            .set_sinks((file_sink(path)?,))
+            .map_err(rerun_error)?,
         Some(live) => {
             let url = match live {
                 Live::Connect(url) => url.clone(),
@@ -177,9 +191,8 @@ pub fn create(
                 }
             };
             let uri = viewer_uri(&url)?;
-            let file = rerun::sink::FileSink::new(path).map_err(rerun_error)?;
             builder
-                .set_sinks((file, rerun::sink::GrpcSink::new(uri)))
+                .set_sinks((file_sink(path)?, rerun::sink::GrpcSink::new(uri)))
                 .map_err(rerun_error)?
         }
     };

@@ -258,8 +258,25 @@ fn the_demo_replays_the_embedded_recording_through_the_shipped_model() {
     assert!(model["rmse_m"][3].as_f64().unwrap() < baseline["rmse_m"][3].as_f64().unwrap());
 }
 
-/// `rerun rrd verify` of rerun-sdk accepts `rrd`.
+/// `rerun rrd verify` of rerun-sdk accepts `rrd`, which ends in a footer (the chunk manifest
+/// that roundview appends after the stream): a stream footer (`RRF2FOOT`, one entry) that
+/// points at a footer message right after an `End` message header.
 fn rrd_verify(python: &Path, rrd: &Path) {
+    let bytes = std::fs::read(rrd).unwrap();
+    let tail = &bytes[bytes.len() - 32..];
+    assert_eq!(
+        &tail[20..],
+        b"RRF2FOOT\x01\0\0\0",
+        "{}: no stream footer",
+        rrd.display()
+    );
+    let start = u64::from_le_bytes(tail[..8].try_into().unwrap()) as usize;
+    let len = u64::from_le_bytes(tail[8..16].try_into().unwrap()) as usize;
+    assert_eq!(start + len, bytes.len() - 32, "{}", rrd.display());
+    let end_header = &bytes[start - 16..start];
+    assert_eq!(end_header[..8], 0u64.to_le_bytes(), "an End message header");
+    assert_eq!(end_header[8..], (len as u64).to_le_bytes());
+    assert!(len > 1000, "a footer of {len} bytes");
     let rerun = python.parent().unwrap().join("rerun");
     let verify = Command::new(&rerun)
         .args(["rrd", "verify"])
