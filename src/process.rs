@@ -27,8 +27,18 @@ pub const STREAMING_PURGE_DELAY_MS: i64 = 10;
 /// a second's delay the resident memory carried the last windows' pages as well (replay of
 /// a 15-minute recording: about 245 MB resident for an 85 MB heap, against about 190 MB so,
 /// at the same speed). Process wide.
+///
+/// A purge scheduled before this call keeps mimalloc's default delay, and mimalloc 3 keeps
+/// one expiry per arena: the purges scheduled after it wait for it too (`arena.c`,
+/// `mi_arena_schedule_purge` sets the expiry only where none is set). So the pending purges
+/// are done at once here, and every later one gets the short delay. Without that, what the
+/// first second of windows freed stayed resident until the second was over: replay's peak
+/// was at its start (about 210 MB against 160 MB for the rest of a 15-minute recording).
 pub fn return_freed_pages_soon() {
     set_purge_delay(STREAMING_PURGE_DELAY_MS);
+    // SAFETY: mi_collect only frees and purges what the allocator holds unused; forced, it
+    // also purges the ranges whose delay has not expired.
+    unsafe { libmimalloc_sys::mi_collect(true) };
 }
 
 fn set_purge_delay(ms: i64) {
