@@ -11,8 +11,8 @@ use clap::Args;
 
 use super::inputs;
 use roundview::dataset::Split;
-use roundview::metrics::{Figures, evaluate_model, mode_terms, truth_of};
-use roundview::model::{CALIBRATION_FILE, Predictor, ScaleFit, SigmaScale};
+use roundview::metrics::{Figures, ScaleFit, evaluate_model, mode_terms, truth_of};
+use roundview::model::{CALIBRATION_FILE, Predictor, SigmaScale};
 use roundview::round::RecordingIds;
 
 /// Arguments of `roundview calibrate`.

@@ -29,7 +29,7 @@ pub struct DemoArgs {
 pub fn run(args: DemoArgs, progress: bool) -> anyhow::Result<()> {
     let input = roundview::shipped::embedded_recording()
         .context("failed to provide the embedded recording")?;
-    let model = super::replay::model_or_default(&args.model)?;
+    let model = super::models::model_or_default(&args.model)?;
     let predictor = Predictor::load(&model)
         .with_context(|| format!("failed to load the model {}", model.display()))?;
     std::fs::create_dir_all(&args.out)
@@ -47,7 +47,7 @@ pub fn run(args: DemoArgs, progress: bool) -> anyhow::Result<()> {
     )
     .context("failed to convert it to MCAP")?;
     let bag = Bag::open(&mcap).context("failed to open the converted MCAP")?;
-    let name = super::replay::model_names(std::slice::from_ref(&model)).remove(0);
+    let name = super::models::model_names(std::slice::from_ref(&model)).remove(0);
     super::replay::run_replay(
         &bag,
         &[roundview::replay::ReplayModel {

@@ -257,6 +257,28 @@ pub(crate) fn lanelet2_map(
     }
 }
 
+/// The MCAP files named by the arguments: files as given, folders by their `*.mcap` files.
+pub(crate) fn mcap_files(inputs: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    for input in inputs {
+        if input.is_dir() {
+            let mut found: Vec<PathBuf> = std::fs::read_dir(input)
+                .with_context(|| format!("failed to list {}", input.display()))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
+                .collect();
+            if found.is_empty() {
+                anyhow::bail!("{}: the folder holds no .mcap files", input.display());
+            }
+            found.sort();
+            out.extend(found);
+        } else {
+            out.push(input.clone());
+        }
+    }
+    Ok(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -11,6 +11,7 @@ mod export;
 mod info;
 mod inputs;
 mod inspect;
+mod models;
 mod replay;
 mod synth;
 mod train;

@@ -80,28 +80,7 @@ fn parse_class(word: &str) -> Result<AgentClass, String> {
     })
 }
 
-/// The MCAP files named by the arguments: files as given, folders by their `*.mcap` files.
-pub(crate) fn mcap_files(inputs: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
-    let mut out = Vec::new();
-    for input in inputs {
-        if input.is_dir() {
-            let mut found: Vec<PathBuf> = std::fs::read_dir(input)
-                .with_context(|| format!("failed to list {}", input.display()))?
-                .filter_map(|e| e.ok().map(|e| e.path()))
-                .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
-                .collect();
-            if found.is_empty() {
-                anyhow::bail!("{}: the folder holds no .mcap files", input.display());
-            }
-            found.sort();
-            out.extend(found);
-        } else {
-            out.push(input.clone());
-        }
-    }
-    Ok(out)
-}
-
+/// Opens the MCAP at `path` with the site of its location.
 pub(crate) fn open_input(path: &Path) -> anyhow::Result<Input> {
     let bag = Bag::open(path).with_context(|| format!("failed to open {}", path.display()))?;
     let site = super::inputs::site_of_bag(&bag)?;
@@ -129,7 +108,7 @@ fn open_at_location(
             roundview::round::location_label(location)
         );
     }
-    let bags = mcap_files(paths)?
+    let bags = super::inputs::mcap_files(paths)?
         .iter()
         .map(|path| Bag::open(path).with_context(|| format!("failed to open {}", path.display())))
         .collect::<anyhow::Result<Vec<_>>>()?;
@@ -196,7 +175,7 @@ pub fn run(args: TriageArgs, progress: bool) -> anyhow::Result<()> {
             format!("{} ({})", a.config.variant.name(), models[0].display()),
             format!("{} ({})", b.config.variant.name(), models[1].display()),
         ];
-        let short = super::replay::model_names(&models[..2]);
+        let short = super::models::model_names(&models[..2]);
         let report = roundview::triage::compare(
             &inputs,
             [
@@ -232,7 +211,7 @@ pub fn run(args: TriageArgs, progress: bool) -> anyhow::Result<()> {
         }
         return super::print(&text);
     }
-    let model = super::replay::model_or_default(&args.model)?;
+    let model = super::models::model_or_default(&args.model)?;
     let predictor = load(&model)?;
     let inputs = open_at_location(&args.inputs, &[(&model, &predictor)], !progress)?;
     run_triage(&inputs, &predictor, &options, &args.output, progress, true)

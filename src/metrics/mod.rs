@@ -8,6 +8,7 @@
 //! - [`mixture`]: what a predicted mixture scores on one sample (NLL, brier-minFDE, where
 //!   the truth falls in its most probable mode);
 //! - [`calibration`]: coverage against a Gaussian's, per horizon and maneuver group;
+//! - [`ScaleFit`]: the fit of the deviation scales that calibrate a model;
 //! - [`evaluate`]: the one evaluator of a trained model, and the baselines';
 //! - [`bootstrap`]: paired comparisons; [`table`]: the text table.
 
@@ -17,6 +18,7 @@ pub mod calibration;
 pub mod evaluate;
 pub mod legibility;
 pub mod mixture;
+mod scale_fit;
 mod table;
 
 pub use accumulator::{Accumulator, Figures, PerSample, SampleErrors};
@@ -29,6 +31,7 @@ pub use evaluate::{
 pub use mixture::{
     brier_min_fde, gaussian_terms, mixture_nll, mode_terms, sample_calibration, scaled_step_nll,
 };
+pub use scale_fit::ScaleFit;
 pub use table::{generalisation_table, table};
 
 /// Step groups of the paper's 1/2/3/4 s figures (1-based, inclusive).
