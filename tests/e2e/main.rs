@@ -1,6 +1,7 @@
 //! End-to-end tests: the real `roundview` binary on data made by its own simulator, and the
 //! files it writes read back by real clients.
 
+mod architecture;
 mod bag;
 mod clients;
 mod dataset;
