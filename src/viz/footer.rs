@@ -4,7 +4,7 @@
 //!
 //! Rerun's `FileSink` builds the manifest in memory while the stream is written and writes
 //! it when the stream closes, so a replay held memory in proportion to the recording's
-//! length on top of its window (47 MB of 223 MB at 60 minutes). roundview writes the stream
+//! length on top of its window (about 25 MB of replay's peak at 60 minutes). roundview writes the stream
 //! without it and appends the same footer afterwards, in a pass that reads the finished
 //! stream back message by message: rerun's own manifest builder is fed each chunk with its
 //! byte span, and the tail is framed as rerun's encoder frames it (`Encoder::finish` in
