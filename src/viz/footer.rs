@@ -45,6 +45,9 @@ pub fn finish(rec: RecordingStream, path: &Path) -> Result<(), VizError> {
     append_footer(path)
 }
 
+/// Why the footer pass failed: an error of the file, of rerun's codec, or a message.
+type Cause = Box<dyn std::error::Error + Send + Sync + 'static>;
+
 /// What the footer pass read from a stream: each store's manifest, and the stream's length.
 struct Manifests {
     by_store: HashMap<StoreId, RrdManifestBuilder>,
@@ -54,15 +57,15 @@ struct Manifests {
 /// Appends the footer to the .rrd stream at `path`, written without one (a stream that
 /// already ends in a footer is an error, so nothing is appended twice).
 fn append_footer(path: &Path) -> Result<(), VizError> {
-    let fail = |reason: String| VizError::Footer {
+    let fail = |source: Cause| VizError::Footer {
         path: path.to_path_buf(),
-        reason,
+        source,
     };
     let file = std::fs::File::options()
         .read(true)
         .append(true)
         .open(path)
-        .map_err(|e| fail(e.to_string()))?;
+        .map_err(|e| fail(e.into()))?;
     let manifests = read_manifests(&mut BufReader::with_capacity(1 << 20, &file), &fail)?;
     let footer = RrdFooter {
         manifests: manifests
@@ -70,36 +73,36 @@ fn append_footer(path: &Path) -> Result<(), VizError> {
             .into_iter()
             .map(|(store, builder)| Ok((store.clone(), builder.build(store)?)))
             .collect::<Result<_, re_log_encoding::CodecError>>()
-            .map_err(|e| fail(e.to_string()))?,
+            .map_err(|e| fail(e.into()))?,
     };
     // Each form of the footer is dropped as soon as the next is made, and the bytes are
     // written as they are, so that the pass holds about two copies of the manifest at most.
-    let footer = footer.to_transport(()).map_err(|e| fail(e.to_string()))?;
+    let footer = footer.to_transport(()).map_err(|e| fail(e.into()))?;
     let mut footer_bytes = Vec::with_capacity(footer.encoded_len());
     footer
         .to_rrd_bytes(&mut footer_bytes)
-        .map_err(|e| fail(e.to_string()))?;
+        .map_err(|e| fail(e.into()))?;
     drop(footer);
     let (head, tail) =
-        frame_footer(&footer_bytes, manifests.stream_bytes).map_err(|e| fail(e.to_string()))?;
+        frame_footer(&footer_bytes, manifests.stream_bytes).map_err(|e| fail(e.into()))?;
     let mut out = &file;
     out.write_all(&head)
         .and_then(|()| out.write_all(&footer_bytes))
         .and_then(|()| out.write_all(&tail))
         .and_then(|()| file.sync_data())
-        .map_err(|e| fail(e.to_string()))
+        .map_err(|e| fail(e.into()))
 }
 
 /// Reads every message of the stream, feeding each data chunk to its store's manifest.
 fn read_manifests(
     reader: &mut impl std::io::Read,
-    fail: &dyn Fn(String) -> VizError,
+    fail: &dyn Fn(Cause) -> VizError,
 ) -> Result<Manifests, VizError> {
     let mut header = [0u8; StreamHeader::ENCODED_SIZE_BYTES];
     reader
         .read_exact(&mut header)
-        .map_err(|e| fail(format!("no stream header: {e}")))?;
-    StreamHeader::from_rrd_bytes(&header).map_err(|e| fail(e.to_string()))?;
+        .map_err(|e| fail(format!("no stream header: {e}").into()))?;
+    StreamHeader::from_rrd_bytes(&header).map_err(|e| fail(e.into()))?;
     let mut manifests = Manifests {
         by_store: HashMap::new(),
         stream_bytes: header.len() as u64,
@@ -107,51 +110,51 @@ fn read_manifests(
     let mut message = Vec::new();
     loop {
         let mut head = [0u8; MessageHeader::ENCODED_SIZE_BYTES];
-        let got = read_full(reader, &mut head).map_err(|e| fail(e.to_string()))?;
+        let got = read_full(reader, &mut head).map_err(|e| fail(e.into()))?;
         if got == 0 {
             return Ok(manifests);
         }
         if got < head.len() {
-            return Err(fail(format!(
-                "a message header cut short at byte {}",
-                manifests.stream_bytes
-            )));
+            return Err(fail(
+                format!(
+                    "a message header cut short at byte {}",
+                    manifests.stream_bytes
+                )
+                .into(),
+            ));
         }
-        let header = MessageHeader::from_rrd_bytes(&head).map_err(|e| fail(e.to_string()))?;
+        let header = MessageHeader::from_rrd_bytes(&head).map_err(|e| fail(e.into()))?;
         if header.kind == MessageKind::End {
-            return Err(fail("the stream is already finished".to_string()));
+            return Err(fail("the stream is already finished".into()));
         }
         message.clear();
         message.extend_from_slice(&head);
         message.resize(head.len() + header.len as usize, 0);
         reader
             .read_exact(&mut message[head.len()..])
-            .map_err(|e| fail(format!("a message cut short: {e}")))?;
+            .map_err(|e| fail(format!("a message cut short: {e}").into()))?;
         let span =
             re_span::Span::from_start_len(manifests.stream_bytes + head.len() as u64, header.len);
         manifests.stream_bytes += message.len() as u64;
         let Some(Msg::ArrowMsg(chunk)) =
-            Option::<Msg>::from_rrd_bytes(&message).map_err(|e| fail(e.to_string()))?
+            Option::<Msg>::from_rrd_bytes(&message).map_err(|e| fail(e.into()))?
         else {
             continue;
         };
         let store: StoreId = chunk
             .store_id
             .clone()
-            .ok_or_else(|| fail("a chunk without a store id".to_string()))?
+            .ok_or_else(|| fail("a chunk without a store id".into()))?
             .try_into()
-            .map_err(
-                |e: re_protos::common::v1alpha1::ext::StoreIdFromProtoError| fail(e.to_string()),
-            )?;
-        let batch = chunk.to_application(()).map_err(|e| fail(e.to_string()))?;
-        let batch =
-            re_sorbet::ChunkBatch::try_from(&batch.batch).map_err(|e| fail(e.to_string()))?;
+            .map_err(|e: re_protos::common::v1alpha1::ext::StoreIdFromProtoError| fail(e.into()))?;
+        let batch = chunk.to_application(()).map_err(|e| fail(e.into()))?;
+        let batch = re_sorbet::ChunkBatch::try_from(&batch.batch).map_err(|e| fail(e.into()))?;
         manifests
             .by_store
             .entry(store)
             .or_default()
             .append(&batch, span, chunk.uncompressed_size)
-            .map_err(|e| fail(e.to_string()))?;
+            .map_err(|e| fail(e.into()))?;
     }
 }
 
@@ -214,6 +217,17 @@ mod tests {
         rec.flush_blocking().unwrap();
     }
 
+    /// An error and its sources, as the command line prints them.
+    fn chain(error: &VizError) -> String {
+        let mut text = error.to_string();
+        let mut source = std::error::Error::source(error);
+        while let Some(cause) = source {
+            text += &format!(": {cause}");
+            source = cause.source();
+        }
+        text
+    }
+
     /// A file `name` in a new folder, written by [`rerun_written`], and its bytes.
     fn written(name: &str) -> (tempfile::TempDir, std::path::PathBuf, Vec<u8>) {
         let dir = tempfile::tempdir().unwrap();
@@ -264,7 +278,7 @@ mod tests {
             assert!(mine.data.num_rows() > 20, "{} chunks", mine.data.num_rows());
         }
         // A finished stream gets no second footer.
-        let err = append_footer(&path).unwrap_err().to_string();
+        let err = chain(&append_footer(&path).unwrap_err());
         assert!(err.contains("already finished"), "{err}");
         assert!(std::fs::read(&path).unwrap() == appended);
     }
@@ -273,13 +287,13 @@ mod tests {
     fn a_stream_cut_short_is_an_error_that_names_the_file() {
         let (_dir, path, bytes) = written("cut.rrd");
         std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
-        let err = append_footer(&path).unwrap_err().to_string();
+        let err = chain(&append_footer(&path).unwrap_err());
         assert!(
             err.contains("cut.rrd") && err.contains("cut short"),
             "{err}"
         );
         std::fs::write(&path, b"not a stream").unwrap();
-        let err = append_footer(&path).unwrap_err().to_string();
+        let err = chain(&append_footer(&path).unwrap_err());
         assert!(err.contains("cut.rrd"), "{err}");
     }
 }

@@ -92,12 +92,13 @@ pub enum VizError {
     #[error("cannot start the Rerun viewer (`rerun` on PATH)")]
     Spawn(#[source] Box<dyn std::error::Error + Send + Sync + 'static>),
     /// The footer could not be appended to a written .rrd.
-    #[error("{path}: cannot write the .rrd footer: {reason}")]
+    #[error("{path}: cannot write the .rrd footer")]
     Footer {
         /// The .rrd.
         path: std::path::PathBuf,
         /// Why.
-        reason: String,
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync + 'static>,
     },
     /// Nothing answers at the viewer URL.
     #[error("no Rerun viewer answers at {url} (start one with `rerun`, or pass --spawn)")]
