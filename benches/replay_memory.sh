@@ -38,6 +38,7 @@ median() { sort -n "$1" | awk '{v[NR] = $1} END {print (NR % 2) ? v[(NR + 1) / 2
 quarter=$(median "$work/quarter-hour.kb")
 hour=$(median "$work/hour.kb")
 busiest=$(median "$work/busiest-quarter.kb")
-echo "medians: quarter hour $((${quarter%.*} / 1024)) MB, hour $((${hour%.*} / 1024)) MB, busiest quarter $((${busiest%.*} / 1024)) MB"
-echo "hour / quarter hour: $(echo "$hour / $quarter" | bc -l | cut -c1-4)x (floor 1.2x)"
-echo "hour / its busiest quarter: $(echo "$hour / $busiest" | bc -l | cut -c1-4)x"
+mb() { echo "$1 / 1024" | bc -l | xargs printf "%.1f"; }
+echo "medians: quarter hour $(mb "$quarter") MB, hour $(mb "$hour") MB, busiest quarter $(mb "$busiest") MB"
+echo "hour / quarter hour: $(echo "$hour / $quarter" | bc -l | xargs printf "%.3f")x (floor 1.2x)"
+echo "hour / its busiest quarter: $(echo "$hour / $busiest" | bc -l | xargs printf "%.3f")x"
