@@ -10,11 +10,8 @@
 # usage: benches/convert_folder.sh [DATASET_DIR]   (made in a scratch folder when not given)
 set -euo pipefail
 cd "$(dirname "$0")/.."
-export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/roundview-target}"
-cargo build --release --quiet
-roundview="$CARGO_TARGET_DIR/release/roundview"
-work="$(mktemp -d)"
-trap 'rm -rf "$work"' EXIT
+# shellcheck source=benches/common/prelude.sh
+source benches/common/prelude.sh
 dataset="${1:-}"
 if [ -z "$dataset" ]; then
   dataset="$work/rounD-dataset-v1.0"

@@ -12,11 +12,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 omega_venv="${1:-$HOME/.cache/omega-venv}"
 clients_venv="$HOME/.cache/roundview-venv"
-export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/roundview-target}"
-cargo build --release --quiet
-roundview="$CARGO_TARGET_DIR/release/roundview"
-work="$(mktemp -d)"
-trap 'rm -rf "$work"' EXIT
+# shellcheck source=benches/common/prelude.sh
+source benches/common/prelude.sh
 "$roundview" --quiet synth --minutes 15 --seed 7 -o "$work/full" >/dev/null
 "$clients_venv/bin/python" benches/keep_classes.py "$work/full/data" "$work/rounD-dataset-v1.0/data" 2 car,van,truck,bicycle
 start=$(date +%s.%N)

@@ -12,11 +12,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 model="${1:-assets/models/3d-a}"
 runs="${RUNS:-3}"
-export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/roundview-target}"
-cargo build --release --quiet
-roundview="$CARGO_TARGET_DIR/release/roundview"
-work="$(mktemp -d)"
-trap 'rm -rf "$work"' EXIT
+# shellcheck source=benches/common/prelude.sh
+source benches/common/prelude.sh
 for minutes in 15 60; do
   "$roundview" --quiet synth --minutes "$minutes" --seed 7 -o "$work/s$minutes" >/dev/null
   "$roundview" --quiet convert "$work/s$minutes" -o "$work/s$minutes.mcap" >/dev/null

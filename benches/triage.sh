@@ -7,11 +7,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 model="${1:-assets/models/3d-a}"
-export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/roundview-target}"
-cargo build --release --quiet
-roundview="$CARGO_TARGET_DIR/release/roundview"
-work="$(mktemp -d)"
-trap 'rm -rf "$work"' EXIT
+# shellcheck source=benches/common/prelude.sh
+source benches/common/prelude.sh
 "$roundview" --quiet synth --minutes 15 --seed 7 -o "$work/data" >/dev/null
 "$roundview" --quiet convert "$work/data" -o "$work/02.mcap" >/dev/null
 /usr/bin/time -f "%e %M" -o "$work/replay.time" "$roundview" --quiet replay "$work/02.mcap" --model "$model" -o "$work/02.rrd" > /dev/null
