@@ -138,6 +138,26 @@ impl McapFile {
         }
     }
 
+    /// Unmaps every page of the file from the process's memory (they stay in the page
+    /// cache). Reading a chunk unmaps its own range, but the kernel also maps the pages
+    /// around each one read (its fault-around), among them the message indexes between the
+    /// chunks, which nothing reads: a long read chunk by chunk kept them mapped for good
+    /// (replay of a 60-minute recording: 14 MB of the file after 25 s, and growing). For a
+    /// caller that reads on one thread: a reader of a chunk on another thread would lose the
+    /// pages it is reading (and read them again).
+    pub(crate) fn unmap_pages(&self) {
+        #[cfg(unix)]
+        // SAFETY: the mapping is read-only and of a file; what still refers into it reads
+        // the same bytes back from the file on its next access.
+        unsafe {
+            let _ = self.data.unchecked_advise_range(
+                memmap2::UncheckedAdvice::DontNeed,
+                0,
+                self.data.len(),
+            );
+        }
+    }
+
     /// The (log time, payload) of the messages of one channel in one chunk, in the chunk's
     /// order.
     ///

@@ -206,6 +206,14 @@ impl Bag {
         Ok(Some(attachment.data.into_owned()))
     }
 
+    /// Hands back the file's pages that earlier reads left in the process's memory (the
+    /// kernel maps the pages around each one read, and a chunk's read unmaps only its own):
+    /// called between the windows of a long read on one thread, so that its resident memory
+    /// does not grow with the file.
+    pub fn unmap_pages(&self) {
+        self.file.unmap_pages();
+    }
+
     /// The recording's own background image (PNG bytes), if it came with one.
     pub fn background_png(&self) -> Result<Option<Vec<u8>>, BagError> {
         self.attachment_where(|a| {

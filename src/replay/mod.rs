@@ -179,6 +179,7 @@ fn for_each_window(
         let predictions = predict_window(predictors, &labels, site, &recording, (w0, w1), &keep)?;
         visit(&recording, &labels, (w0, w1), predictions)?;
         progress(u64::from(w1 - first + 1), total);
+        bag.unmap_pages();
         w0 = w1 + 1;
     }
     Ok((first, last))
