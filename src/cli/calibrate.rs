@@ -7,12 +7,12 @@ use std::fmt::Write as _;
 use std::path::PathBuf;
 
 use anyhow::Context;
-use clap::Args;
+use clap::{Args, ValueEnum};
 
 use super::inputs;
 use roundview::dataset::Split;
-use roundview::metrics::{Figures, ScaleFit, evaluate_model, mode_terms, truth_of};
-use roundview::model::{CALIBRATION_FILE, Predictor, SigmaScale};
+use roundview::metrics::{Figures, ScaleFit, evaluate_model, mode_terms, radii_sq, truth_of};
+use roundview::model::{CALIBRATION_FILE, Objective, Predictor, SigmaScale};
 use roundview::round::RecordingIds;
 
 /// Arguments of `roundview calibrate`.
@@ -31,12 +31,36 @@ pub struct CalibrateArgs {
     /// figures use as many.
     #[arg(long, default_value_t = 20000)]
     pub max_samples: usize,
+    /// What the scales are fitted for: the mixture's likelihood (lowest NLL), or the
+    /// coverage of the most probable mode's 2-sigma ellipse (86.5 % of the truths inside at
+    /// every step, as a Gaussian's).
+    #[arg(long, value_enum, default_value_t = Fit::Likelihood)]
+    pub fit: Fit,
     /// Report without writing calibration.json.
     #[arg(long)]
     pub dry_run: bool,
     /// Site file for the model's location (default: the embedded site of the location).
     #[arg(long)]
     pub site: Option<PathBuf>,
+}
+
+/// `--fit`: what the calibration's scales are chosen for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Fit {
+    /// The lowest NLL of the mixture on the validation split.
+    Likelihood,
+    /// The most probable mode's 2-sigma ellipse holds 86.5 % of the validation truths at
+    /// every step.
+    Coverage,
+}
+
+impl From<Fit> for Objective {
+    fn from(fit: Fit) -> Objective {
+        match fit {
+            Fit::Likelihood => Objective::Likelihood,
+            Fit::Coverage => Objective::Coverage,
+        }
+    }
 }
 
 fn row(out: &mut String, split: &str, which: &str, f: &Figures) {
@@ -86,10 +110,15 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<()> {
         let prediction = predictor.predict(&batch)?;
         for (b, &i) in chunk.iter().enumerate() {
             let (truth, mask) = truth_of(&set, i);
-            fit.add(mode_terms(&prediction, b, &truth, &mask));
+            let most_probable = prediction.map_mode(b, method.num_locations);
+            fit.add(
+                mode_terms(&prediction, b, &truth, &mask),
+                &radii_sq(&prediction, b, most_probable, &truth, &mask),
+            );
         }
     }
-    let (per_step, nll_before, nll_after) = fit.fit();
+    let objective = Objective::from(args.fit);
+    let (per_step, nll_before, nll_after) = fit.fit(objective);
     let main = roundview::metrics::main_row_name(&predictor);
     let main_row = |rows: Vec<Figures>| rows.into_iter().find(|f| f.name == main);
     let figures = |p: &Predictor, indices: &[usize]| -> anyhow::Result<Option<Figures>> {
@@ -106,6 +135,7 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<()> {
             validation.len(),
             args.data.path().display()
         ),
+        objective,
         samples: validation.len(),
         nll_before,
         nll_after,
@@ -115,8 +145,12 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<()> {
         figures(&predictor, &test)?,
     ];
     let mut out = format!(
-        "fitted on {} validation samples: deviation scale per step (0.16 s each)\n",
-        validation.len()
+        "fitted on {} validation samples for {}: deviation scale per step (0.16 s each)\n",
+        validation.len(),
+        match objective {
+            Objective::Likelihood => "the likelihood",
+            Objective::Coverage => "the 2-sigma coverage",
+        }
     );
     for (k, chunk) in per_step.chunks(13).enumerate() {
         let _ = writeln!(

@@ -97,20 +97,18 @@ pub fn mixture_nll(prediction: &Prediction, b: usize, truth: &[[f32; 3]], mask: 
     }
 }
 
-/// The squared Mahalanobis radius and the coverage level of the truth in mode `k` of sample
-/// `b`, at every step (NaN where the truth does not exist), and its radius at the 1-based
-/// `horizon_steps`: the position marginal of the mode's Gaussian (x, y; a 3-D mode's heading
-/// left out).
-pub fn sample_calibration(
+/// The squared Mahalanobis radius of the truth in mode `k` of sample `b` at every step (NaN
+/// where the truth does not exist): the position marginal of the mode's Gaussian (x, y; a
+/// 3-D mode's heading left out).
+pub fn radii_sq(
     prediction: &Prediction,
     b: usize,
     k: usize,
     truth: &[[f32; 3]],
     mask: &[f32],
-    horizon_steps: [usize; 4],
-) -> SampleCalibration {
+) -> Vec<f64> {
     let (k_modes, steps, d) = (prediction.modes, prediction.steps, prediction.dims);
-    let r_sq: Vec<f64> = (0..steps)
+    (0..steps)
         .map(|s| {
             if mask[s] < 0.5 {
                 return f64::NAN;
@@ -128,7 +126,21 @@ pub fn sample_calibration(
             ];
             mahalanobis_sq(e, sigma, rho)
         })
-        .collect();
+        .collect()
+}
+
+/// The squared Mahalanobis radius ([`radii_sq`]) and the coverage level of the truth in mode
+/// `k` of sample `b`, at every step (NaN where the truth does not exist), and its radius at
+/// the 1-based `horizon_steps`.
+pub fn sample_calibration(
+    prediction: &Prediction,
+    b: usize,
+    k: usize,
+    truth: &[[f32; 3]],
+    mask: &[f32],
+    horizon_steps: [usize; 4],
+) -> SampleCalibration {
+    let r_sq = radii_sq(prediction, b, k, truth, mask);
     SampleCalibration {
         radius_at: horizon_steps.map(|step| r_sq.get(step - 1).map_or(f64::NAN, |r| r.sqrt())),
         level_per_step: r_sq.iter().map(|&r| coverage_level(r)).collect(),

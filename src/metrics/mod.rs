@@ -29,7 +29,8 @@ pub use evaluate::{
     evaluate_model, evaluate_model_per_sample, main_row_name, maneuver_of, truth_of,
 };
 pub use mixture::{
-    brier_min_fde, gaussian_terms, mixture_nll, mode_terms, sample_calibration, scaled_step_nll,
+    brier_min_fde, gaussian_terms, mixture_nll, mode_terms, radii_sq, sample_calibration,
+    scaled_step_nll,
 };
 pub use scale_fit::ScaleFit;
 pub use table::{generalisation_table, table};

@@ -1,5 +1,5 @@
 //! A calibration of the predicted uncertainty: one scale per future step for every mode's
-//! deviations, fitted on the validation split by maximum likelihood of the mixture
+//! deviations, fitted on the validation split for an [`Objective`]
 //! ([`crate::metrics::ScaleFit`]; issue
 //! "generalisation": the NLL and the coverage with and without it are what `calibrate`
 //! reports). Stored beside the model as `calibration.json` and applied by
@@ -14,6 +14,19 @@ use super::ModelError;
 /// The file of a model directory that holds its calibration.
 pub const CALIBRATION_FILE: &str = "calibration.json";
 
+/// What a calibration's scales are chosen for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Objective {
+    /// The lowest NLL of the mixture: the deviations the likelihood prefers, whatever the
+    /// ellipses then hold.
+    #[default]
+    Likelihood,
+    /// The most probable mode's 2-sigma ellipse holds a Gaussian's share of the truths
+    /// (86.5 %) at every step: the ellipses a reviewer reads mean what they say.
+    Coverage,
+}
+
 /// The deviation scale of every future step, with what it was fitted on.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -22,6 +35,9 @@ pub struct SigmaScale {
     pub per_step: Vec<f64>,
     /// What it was fitted on (the dataset and split).
     pub fitted_on: String,
+    /// What the scales were chosen for (files from before the choice: the likelihood).
+    #[serde(default)]
+    pub objective: Objective,
     /// Samples of the fit.
     pub samples: usize,
     /// Mean NLL per valid step on the fit's samples, before and after.

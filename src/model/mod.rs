@@ -37,7 +37,7 @@ pub(crate) fn contiguous_f32<'a>(
 
 use std::path::PathBuf;
 
-pub use calibration::{CALIBRATION_FILE, SigmaScale};
+pub use calibration::{CALIBRATION_FILE, Objective, SigmaScale};
 pub use config::{KeepBy, ModelConfig, PredictorConfig, TrainingConfig, Variant};
 pub use loss::{cross_entropy, gaussian_nll, masked_mse, masked_nll};
 pub use lstm::Lstm;

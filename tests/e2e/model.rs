@@ -305,6 +305,35 @@ fn calibrate_fits_a_scale_per_step_that_eval_applies_and_can_leave_out() {
     let after = eval(&[]);
     assert_ne!(before, after);
     assert_eq!(eval(&["--no-calibration"]), before);
+    assert_eq!(written["objective"], "likelihood");
+    // Fitted for the coverage instead, the most probable mode's 2-sigma ellipse holds a
+    // Gaussian's 86.5 % of the validation truths (at 4 s, the row calibrate prints).
+    let stdout = run_ok(&[
+        "calibrate",
+        &data,
+        "--model",
+        model.to_str().unwrap(),
+        "--fit",
+        "coverage",
+    ]);
+    assert!(stdout.contains("for the 2-sigma coverage"), "{stdout}");
+    let validation_after = stdout
+        .lines()
+        .find(|l| l.starts_with("validation  after"))
+        .unwrap();
+    let inside_2_sigma: f64 = validation_after
+        .split_whitespace()
+        .nth(4)
+        .unwrap()
+        .trim_end_matches('%')
+        .parse()
+        .unwrap();
+    assert!((86.4..=87.5).contains(&inside_2_sigma), "{stdout}");
+    let written: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(model.join("calibration.json")).unwrap())
+            .unwrap();
+    assert_eq!(written["objective"], "coverage");
+    assert_ne!(eval(&[]), before);
     // A damaged calibration is refused, naming the file.
     std::fs::write(model.join("calibration.json"), "{\"per_step\": [1.0]}").unwrap();
     let stderr = run_err(&["eval", &data, "--models", model.to_str().unwrap()]);
