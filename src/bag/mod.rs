@@ -13,6 +13,7 @@ mod file;
 mod lanelets;
 mod read;
 mod scene;
+mod wire;
 mod write;
 
 pub mod proto;

@@ -3,9 +3,8 @@
 //! poses, and the frame tree (`site` placed in UTM).
 
 use foxglove::schemas::{
-    Color, FrameTransform, FrameTransforms, KeyValuePair, LinePrimitive, Point3, Pose,
-    PosesInFrame, Quaternion, SceneEntity, SceneUpdate, TextPrimitive, Timestamp, Vector3,
-    line_primitive,
+    Color, FrameTransform, FrameTransforms, KeyValuePair, LinePrimitive, Point3, Pose, Quaternion,
+    SceneEntity, SceneUpdate, TextPrimitive, Timestamp, Vector3, line_primitive,
 };
 
 use crate::round::{Recording, RecordingMeta};
@@ -135,7 +134,7 @@ pub(crate) fn road_user_metadata(recording: &Recording, track_id: u32) -> [(Stri
 /// The metadata entries of every track's entity, encoded once (field 6 of `SceneEntity`,
 /// index = track id), for [`encode_road_users`].
 pub fn encode_road_user_metadata(recording: &Recording) -> Vec<Vec<u8>> {
-    use wire::bytes;
+    use super::wire::bytes;
     (0..recording.num_tracks() as u32)
         .map(|id| {
             let mut out = Vec::new();
@@ -151,42 +150,6 @@ pub fn encode_road_user_metadata(recording: &Recording) -> Vec<Vec<u8>> {
         .collect()
 }
 
-/// Protobuf wire format, just what [`encode_road_users`] needs.
-mod wire {
-    pub fn varint(out: &mut Vec<u8>, mut v: u64) {
-        while v >= 0x80 {
-            out.push((v as u8) | 0x80);
-            v >>= 7;
-        }
-        out.push(v as u8);
-    }
-
-    pub fn key(out: &mut Vec<u8>, field: u32, wire_type: u32) {
-        varint(out, u64::from(field << 3 | wire_type));
-    }
-
-    /// A double, left out when zero as proto3 does.
-    pub fn double(out: &mut Vec<u8>, field: u32, v: f64) {
-        if v != 0.0 {
-            key(out, field, 1);
-            out.extend_from_slice(&v.to_le_bytes());
-        }
-    }
-
-    pub fn uint(out: &mut Vec<u8>, field: u32, v: u64) {
-        if v != 0 {
-            key(out, field, 0);
-            varint(out, v);
-        }
-    }
-
-    pub fn bytes(out: &mut Vec<u8>, field: u32, data: &[u8]) {
-        key(out, field, 2);
-        varint(out, data.len() as u64);
-        out.extend_from_slice(data);
-    }
-}
-
 /// [`road_users`] encoded straight to protobuf bytes, without building the message: the
 /// same message (a test decodes it with Foxglove's own types), several times faster.
 pub fn encode_road_users(
@@ -197,7 +160,7 @@ pub fn encode_road_users(
     lifetime_nanos: u64,
     out: &mut Vec<u8>,
 ) {
-    use wire::{bytes, double, uint};
+    use super::wire::{bytes, double, uint};
     let t = &recording.tracks;
     let mut time = Vec::with_capacity(16);
     uint(&mut time, 1, nanos / 1_000_000_000);
@@ -224,12 +187,7 @@ pub fn encode_road_users(
         double(&mut inner, 2, t.y_m[row]);
         double(&mut inner, 3, height / 2.0);
         bytes(&mut part, 1, &inner);
-        inner.clear();
-        double(&mut inner, 1, q.x);
-        double(&mut inner, 2, q.y);
-        double(&mut inner, 3, q.z);
-        double(&mut inner, 4, q.w);
-        bytes(&mut part, 2, &inner);
+        quaternion(&mut part, 2, &q, &mut inner);
         bytes(&mut cube, 1, &part);
         // size
         part.clear();
@@ -280,6 +238,17 @@ pub fn encode_road_users(
     }
 }
 
+/// Appends `q` as the message field `field`, encoded in `scratch`.
+fn quaternion(out: &mut Vec<u8>, field: u32, q: &Quaternion, scratch: &mut Vec<u8>) {
+    use super::wire::{bytes, double};
+    scratch.clear();
+    double(scratch, 1, q.x);
+    double(scratch, 2, q.y);
+    double(scratch, 3, q.z);
+    double(scratch, 4, q.w);
+    bytes(out, field, scratch);
+}
+
 fn itoa_buffer() -> [u8; 10] {
     [0; 10]
 }
@@ -297,8 +266,43 @@ fn format_id(buffer: &mut [u8; 10], mut id: u32) -> &[u8] {
     &buffer[i..]
 }
 
-/// The poses of the vehicles (VRUs left out) at one frame.
-pub fn vehicle_poses(recording: &Recording, rows: &[usize], nanos: u64) -> PosesInFrame {
+/// [`vehicle_poses`] encoded straight to protobuf bytes, without building the message (a
+/// test compares the bytes with prost's).
+pub fn encode_vehicle_poses(recording: &Recording, rows: &[usize], nanos: u64, out: &mut Vec<u8>) {
+    use super::wire::{bytes, double, uint};
+    let t = &recording.tracks;
+    let mut time = Vec::with_capacity(16);
+    uint(&mut time, 1, nanos / 1_000_000_000);
+    uint(&mut time, 2, nanos % 1_000_000_000);
+    bytes(out, 1, &time);
+    bytes(out, 2, SITE_FRAME.as_bytes());
+    let (mut pose, mut part) = (Vec::with_capacity(80), Vec::with_capacity(40));
+    for &row in rows {
+        if recording.tracks_meta[t.track_id[row] as usize]
+            .class
+            .is_vru()
+        {
+            continue;
+        }
+        let q = yaw(t.heading_deg[row]);
+        pose.clear();
+        part.clear();
+        double(&mut part, 1, t.x_m[row]);
+        double(&mut part, 2, t.y_m[row]);
+        bytes(&mut pose, 1, &part);
+        quaternion(&mut pose, 2, &q, &mut part);
+        bytes(out, 3, &pose);
+    }
+}
+
+/// The poses of the vehicles (VRUs left out) at one frame (the reference that
+/// [`encode_vehicle_poses`] is tested against).
+#[cfg(test)]
+pub fn vehicle_poses(
+    recording: &Recording,
+    rows: &[usize],
+    nanos: u64,
+) -> foxglove::schemas::PosesInFrame {
     let t = &recording.tracks;
     let poses = rows
         .iter()
@@ -316,7 +320,7 @@ pub fn vehicle_poses(recording: &Recording, rows: &[usize], nanos: u64) -> Poses
             orientation: Some(yaw(t.heading_deg[row])),
         })
         .collect();
-    PosesInFrame {
+    foxglove::schemas::PosesInFrame {
         timestamp: Some(timestamp(nanos)),
         frame_id: SITE_FRAME.into(),
         poses,
@@ -456,7 +460,7 @@ pub fn encode_location_fixes(
     wgs84: &LocalWgs84,
     out: &mut Vec<u8>,
 ) {
-    use wire::{bytes, double, uint};
+    use super::wire::{bytes, double, uint};
     let t = &recording.tracks;
     let mut time = Vec::with_capacity(16);
     uint(&mut time, 1, nanos / 1_000_000_000);
@@ -609,6 +613,20 @@ mod tests {
         encode_road_users(&recording, &metadata, &rows, nanos, 80_000_000, &mut bytes);
         let decoded = SceneUpdate::decode(bytes.as_slice()).unwrap();
         assert_eq!(decoded, road_users(&recording, &rows, nanos, 80_000_000));
+    }
+
+    #[test]
+    fn hand_encoded_vehicle_poses_are_prosts_bytes() {
+        let recording = crate::synth::test_recording(8.0, 40.0, 7);
+        let rows: Vec<usize> = (0..recording.tracks.len())
+            .filter(|&r| recording.tracks.frame[r] == 100)
+            .collect();
+        assert!(rows.len() > 3);
+        let mut bytes = Vec::new();
+        encode_vehicle_poses(&recording, &rows, 4_000_000_123, &mut bytes);
+        let reference = vehicle_poses(&recording, &rows, 4_000_000_123);
+        assert!(!reference.poses.is_empty());
+        assert_eq!(bytes, reference.encode_to_vec());
     }
 
     #[test]

@@ -11,7 +11,9 @@ use mcap::records::Metadata;
 use mcap::{Attachment, Writer};
 use prost::Message;
 
-use super::proto::{self, TrackFrame, TracksMeta};
+#[cfg(test)]
+use super::proto::TrackFrame;
+use super::proto::{self, TracksMeta};
 use super::{BagError, Sequencer, scene};
 use crate::fsio::write_via_temporary;
 use crate::round::{Recording, recording_meta_fields};
@@ -201,6 +203,23 @@ fn rows_by_frame(recording: &Recording) -> (Vec<u32>, Vec<Vec<usize>>) {
         .unzip()
 }
 
+/// [`track_frame`] encoded straight to protobuf bytes, without building the message (a test
+/// compares the bytes with prost's).
+fn encode_track_frame(recording: &Recording, frame: u32, rows: &[usize], out: &mut Vec<u8>) {
+    use super::wire::{packed_double, packed_uint32, uint};
+    let t = &recording.tracks;
+    uint(out, 1, recording.meta.recording_id.into());
+    uint(out, 2, frame.into());
+    packed_uint32(out, 3, rows.iter().map(|&r| t.track_id[r]));
+    packed_uint32(out, 4, rows.iter().map(|&r| t.track_lifetime[r]));
+    for (field, column) in (5..).zip(t.float_columns()) {
+        packed_double(out, field, rows.len(), rows.iter().map(|&r| column[r]));
+    }
+}
+
+/// The rows of one frame as the message (the reference that [`encode_track_frame`] is
+/// tested against).
+#[cfg(test)]
 fn track_frame(recording: &Recording, frame: u32, rows: &[usize]) -> TrackFrame {
     let t = &recording.tracks;
     let mut message = TrackFrame {
@@ -234,6 +253,12 @@ fn tracks_meta(recording: &Recording) -> TracksMeta {
     }
 }
 
+/// Frames the encoding thread hands over at a time: one hand-over per frame cost a wake-up
+/// of the other thread per frame (tens of thousands a recording).
+const FRAMES_PER_BATCH: usize = 64;
+/// Batches encoded ahead of the writing.
+const BATCHES_IN_FLIGHT: usize = 4;
+
 /// The encoded messages of one frame, ready to write.
 struct EncodedFrame {
     nanos: u64,
@@ -262,7 +287,8 @@ fn encode_frame(
     channels: FrameChannels,
 ) -> Result<EncodedFrame, String> {
     let nanos = super::frame_nanos(frame, rate);
-    let track_bytes = track_frame(recording, frame, rows).encode_to_vec();
+    let mut track_bytes = Vec::with_capacity(rows.len() * 130 + 64);
+    encode_track_frame(recording, frame, rows, &mut track_bytes);
     let mut scene_bytes = Vec::with_capacity(rows.len() * 160);
     scene::encode_road_users(
         recording,
@@ -272,11 +298,8 @@ fn encode_frame(
         lifetime_nanos,
         &mut scene_bytes,
     );
-    let mut pose_bytes = Vec::new();
-    encode(
-        &scene::vehicle_poses(recording, rows, nanos),
-        &mut pose_bytes,
-    )?;
+    let mut pose_bytes = Vec::with_capacity(rows.len() * 80 + 32);
+    scene::encode_vehicle_poses(recording, rows, nanos, &mut pose_bytes);
     let speeds = proto::RoadUserSpeeds::at(recording, frame, rows);
     let mut messages = vec![
         (channels.tracks, track_bytes),
@@ -318,37 +341,17 @@ pub fn write_mcap(
     )
 }
 
-fn write_to(
+/// Writes the records before the messages: the recording's metadata, the source record and
+/// the attachments.
+fn write_start_records<W: std::io::Write + std::io::Seek>(
+    writer: &mut mcap::Writer<W>,
     recording: &Recording,
     site: Option<&Site>,
     lanelet2: Option<&Lanelet2Map>,
+    drawn_background: Option<&[u8]>,
     path: &Path,
-    progress: &mut dyn FnMut(u64, u64),
-) -> Result<ConvertStats, BagError> {
-    let io_error = |source| BagError::Io {
-        path: path.to_path_buf(),
-        source,
-    };
-    let file = File::create(path).map_err(io_error)?;
-    let options = super::write_options();
+) -> Result<(), BagError> {
     let fail = mcap_error(path);
-    let mut writer = options
-        .create(BufWriter::with_capacity(1 << 20, file))
-        .map_err(&fail)?;
-    let channels = add_channels(
-        &mut writer,
-        site.is_some(),
-        lanelet2.is_some(),
-        !recording.spelling.is_default(),
-    )
-    .map_err(&fail)?;
-    let drawn_background = match (recording.background_png.is_empty(), site) {
-        (true, Some(site)) => Some(render_background_png(site).map_err(|e| {
-            BagError::content(path, format!("cannot draw the site's background: {e}"))
-        })?),
-        _ => None,
-    };
-
     let meta: BTreeMap<String, String> = recording_meta_fields(&recording.meta)
         .into_iter()
         .map(|(k, v)| (k.to_string(), v))
@@ -409,11 +412,11 @@ fn write_to(
             recording.background_png.as_slice(),
         ));
     }
-    if let Some(drawn) = &drawn_background {
+    if let Some(drawn) = drawn_background {
         attachments.push((
             super::DRAWN_BACKGROUND.to_string(),
             super::PNG_MEDIA_TYPE,
-            drawn.as_slice(),
+            drawn,
         ));
     }
     if let Some(site) = site {
@@ -442,60 +445,59 @@ fn write_to(
             .map_err(&fail)?;
     }
 
-    let mut buffer = Vec::with_capacity(1 << 16);
-    let mut sink = Sequencer::default();
-    let encode_error =
-        |what: &str, e: String| BagError::content(path, format!("cannot encode {what}: {e}"));
-    let meta_bytes = tracks_meta(recording).encode_to_vec();
-    sink.put(&mut writer, channels.tracks_meta, 0, &meta_bytes)
+    Ok(())
+}
+
+fn write_to(
+    recording: &Recording,
+    site: Option<&Site>,
+    lanelet2: Option<&Lanelet2Map>,
+    path: &Path,
+    progress: &mut dyn FnMut(u64, u64),
+) -> Result<ConvertStats, BagError> {
+    let io_error = |source| BagError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let file = File::create(path).map_err(io_error)?;
+    let options = super::write_options();
+    let fail = mcap_error(path);
+    let mut writer = options
+        .create(BufWriter::with_capacity(1 << 20, file))
         .map_err(&fail)?;
-    if let (Some(site), Some(channel)) = (site, channels.site) {
-        encode(&scene::site_scene(site), &mut buffer)
-            .map_err(|e| encode_error("the site scene", e))?;
-        sink.put(&mut writer, channel, 0, &buffer).map_err(&fail)?;
-    }
-    if let (Some(map), Some(channel)) = (lanelet2, channels.lanelet2) {
-        encode(&super::lanelet2_scene(map), &mut buffer)
-            .map_err(|e| encode_error("the Lanelet2 map", e))?;
-        sink.put(&mut writer, channel, 0, &buffer).map_err(&fail)?;
-    }
-    if let Some(channel) = channels.spelling {
-        let spelling = proto::Spelling::of(id, &recording.spelling).encode_to_vec();
-        sink.put(&mut writer, channel, 0, &spelling)
-            .map_err(&fail)?;
-    }
+    let channels = add_channels(
+        &mut writer,
+        site.is_some(),
+        lanelet2.is_some(),
+        !recording.spelling.is_default(),
+    )
+    .map_err(&fail)?;
+    let drawn_background = match (recording.background_png.is_empty(), site) {
+        (true, Some(site)) => Some(render_background_png(site).map_err(|e| {
+            BagError::content(path, format!("cannot draw the site's background: {e}"))
+        })?),
+        _ => None,
+    };
+
     let image = match (&drawn_background, recording.background_png.is_empty()) {
         (_, false) => Some(recording.background_png.as_slice()),
         (Some(drawn), true) => Some(drawn.as_slice()),
         (None, true) => None,
     };
-    if let Some(png) = image {
-        encode(&scene::background_image(png), &mut buffer)
-            .map_err(|e| encode_error("the background image", e))?;
-        sink.put(&mut writer, channels.background, 0, &buffer)
-            .map_err(&fail)?;
-        let grid = scene::ground_grid(
-            png,
-            recording.meta.ortho_px_to_meter * crate::round::ROUND_BACKGROUND_DOWNSCALE,
-        )
-        .map_err(|e| BagError::content(path, e))?;
-        encode(&grid, &mut buffer).map_err(|e| encode_error("the ground grid", e))?;
-        sink.put(&mut writer, channels.ground, 0, &buffer)
-            .map_err(&fail)?;
-    }
-    encode(&scene::frame_transforms(&recording.meta), &mut buffer)
-        .map_err(|e| encode_error("the frame tree", e))?;
-    sink.put(&mut writer, channels.tf, 0, &buffer)
-        .map_err(&fail)?;
-
-    // One thread encodes the per-frame messages while this one writes and compresses them.
+    let meters_per_px = recording.meta.ortho_px_to_meter * crate::round::ROUND_BACKGROUND_DOWNSCALE;
     let rate = recording.meta.frame_rate_hz;
     let lifetime_nanos = super::frame_nanos(2, rate);
     let (frames, rows) = rows_by_frame(recording);
     let total = frames.len() as u64;
     let metadata = &scene::encode_road_user_metadata(recording);
-    let (sender, receiver) = std::sync::mpsc::sync_channel::<Result<EncodedFrame, String>>(256);
+    let mut sink = Sequencer::default();
+    // Two threads beside this one, from the start: one decodes the background into the ground
+    // grid, one encodes the per-frame messages, while this one writes the records before them
+    // and then writes and compresses the frames.
     std::thread::scope(|scope| -> Result<(), BagError> {
+        let grid = image.map(|png| scope.spawn(move || scene::ground_grid(png, meters_per_px)));
+        let (sender, receiver) =
+            std::sync::mpsc::sync_channel::<Result<Vec<EncodedFrame>, String>>(BATCHES_IN_FLIGHT);
         let frames = &frames;
         let rows = &rows;
         let channel_ids = FrameChannels {
@@ -507,30 +509,88 @@ fn write_to(
             wgs84: scene::wgs84_of(recording),
         };
         scope.spawn(move || {
-            for (&frame, rows) in frames.iter().zip(rows) {
-                let encoded = encode_frame(
-                    recording,
-                    metadata,
-                    frame,
-                    rows,
-                    rate,
-                    lifetime_nanos,
-                    channel_ids,
-                );
-                if sender.send(encoded).is_err() {
+            for (frames, rows) in frames
+                .chunks(FRAMES_PER_BATCH)
+                .zip(rows.chunks(FRAMES_PER_BATCH))
+            {
+                let batch = frames
+                    .iter()
+                    .zip(rows)
+                    .map(|(&frame, rows)| {
+                        encode_frame(
+                            recording,
+                            metadata,
+                            frame,
+                            rows,
+                            rate,
+                            lifetime_nanos,
+                            channel_ids,
+                        )
+                    })
+                    .collect();
+                if sender.send(batch).is_err() {
                     break;
                 }
             }
         });
-        for (done, encoded) in receiver.iter().enumerate() {
-            let encoded = encoded.map_err(|e| encode_error("a frame", e))?;
-            for (channel_id, data) in &encoded.messages {
-                sink.put(&mut writer, *channel_id, encoded.nanos, data)
-                    .map_err(&fail)?;
+        write_start_records(
+            &mut writer,
+            recording,
+            site,
+            lanelet2,
+            drawn_background.as_deref(),
+            path,
+        )?;
+        let mut buffer = Vec::with_capacity(1 << 16);
+        let encode_error =
+            |what: &str, e: String| BagError::content(path, format!("cannot encode {what}: {e}"));
+        let meta_bytes = tracks_meta(recording).encode_to_vec();
+        sink.put(&mut writer, channels.tracks_meta, 0, &meta_bytes)
+            .map_err(&fail)?;
+        if let (Some(site), Some(channel)) = (site, channels.site) {
+            encode(&scene::site_scene(site), &mut buffer)
+                .map_err(|e| encode_error("the site scene", e))?;
+            sink.put(&mut writer, channel, 0, &buffer).map_err(&fail)?;
+        }
+        if let (Some(map), Some(channel)) = (lanelet2, channels.lanelet2) {
+            encode(&super::lanelet2_scene(map), &mut buffer)
+                .map_err(|e| encode_error("the Lanelet2 map", e))?;
+            sink.put(&mut writer, channel, 0, &buffer).map_err(&fail)?;
+        }
+        if let Some(channel) = channels.spelling {
+            let spelling = proto::Spelling::of(recording.meta.recording_id, &recording.spelling)
+                .encode_to_vec();
+            sink.put(&mut writer, channel, 0, &spelling)
+                .map_err(&fail)?;
+        }
+        if let (Some(png), Some(grid)) = (image, grid) {
+            encode(&scene::background_image(png), &mut buffer)
+                .map_err(|e| encode_error("the background image", e))?;
+            sink.put(&mut writer, channels.background, 0, &buffer)
+                .map_err(&fail)?;
+            let grid = grid
+                .join()
+                .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
+                .map_err(|e| BagError::content(path, e))?;
+            encode(&grid, &mut buffer).map_err(|e| encode_error("the ground grid", e))?;
+            sink.put(&mut writer, channels.ground, 0, &buffer)
+                .map_err(&fail)?;
+        }
+        encode(&scene::frame_transforms(&recording.meta), &mut buffer)
+            .map_err(|e| encode_error("the frame tree", e))?;
+        sink.put(&mut writer, channels.tf, 0, &buffer)
+            .map_err(&fail)?;
+
+        let mut done = 0u64;
+        for batch in receiver.iter() {
+            for encoded in batch.map_err(|e| encode_error("a frame", e))? {
+                for (channel_id, data) in &encoded.messages {
+                    sink.put(&mut writer, *channel_id, encoded.nanos, data)
+                        .map_err(&fail)?;
+                }
             }
-            if done % 256 == 0 {
-                progress(done as u64, total);
-            }
+            done += FRAMES_PER_BATCH as u64;
+            progress(done.min(total), total);
         }
         Ok(())
     })?;
@@ -544,4 +604,27 @@ fn write_to(
         frames: total,
         bytes,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hand_encoded_track_frames_are_prosts_bytes() {
+        let recording = crate::synth::test_recording(8.0, 40.0, 7);
+        let (frames, rows) = rows_by_frame(&recording);
+        let mut checked = 0;
+        for (&frame, rows) in frames.iter().zip(&rows).step_by(37) {
+            let mut bytes = Vec::new();
+            encode_track_frame(&recording, frame, rows, &mut bytes);
+            assert_eq!(bytes, track_frame(&recording, frame, rows).encode_to_vec());
+            checked += 1;
+        }
+        assert!(checked > 3);
+        // A frame without rows, and frame 0, are left out as prost leaves out defaults.
+        let mut bytes = Vec::new();
+        encode_track_frame(&recording, 0, &[], &mut bytes);
+        assert_eq!(bytes, track_frame(&recording, 0, &[]).encode_to_vec());
+    }
 }
