@@ -2,7 +2,7 @@
 # Converting a whole dataset folder: 24 fifteen-minute recordings (about 6 M rows, made by
 # tools/make_real_shaped_dataset.sh) against one of them converted alone, in the same run.
 # Three rounds of one recording alone, the same recording alone on one core (taskset), then
-# the folder; prints every time, the floor's ratio of the best of each (folder time against
+# the folder, then every recording of the folder alone once; prints every time, the floor's ratio of the best of each (folder time against
 # single-recording time x 24 / cores: at most 1.3), the same against the one-core time (how
 # well the folder uses the cores: one conversion alone already keeps both cores partly busy,
 # which the first ratio counts against the folder), each round's ratio, and the peak memory
@@ -41,6 +41,14 @@ for round in 1 2 3; do
   read -r folder_s folder_kb <<< "$(folder)"
   folders+=("$folder_s"); peaks+=("$folder_kb")
 done
+# Every recording of the folder alone, once: the recordings differ in length and traffic
+# (09 of the synthetic folder has three times 02's rows), so the sum of their own times is
+# the folder's single-recording time x 24.
+each_alone=0
+for tracks in "$dataset"/data/*_tracks.csv; do
+  /usr/bin/time -f "%e" -o "$work/each.time" "$roundview" --quiet convert "$tracks" -o "$work/each.mcap" >/dev/null
+  each_alone=$(echo "$each_alone + $(cat "$work/each.time")" | bc -l)
+done
 best() { printf '%s\n' "$@" | sort -g | head -1; }
 single_s=$(best "${singles[@]}"); one_s=$(best "${ones[@]}"); folder_s=$(best "${folders[@]}")
 peak_kb=$(printf '%s\n' "${peaks[@]}" | sort -g | tail -1)
@@ -51,6 +59,7 @@ echo "the folder (3 runs):          ${folders[*]} s"
 printf 'best: one recording %.2f s, the folder %.2f s (%.2f s per recording)\n' "$single_s" "$folder_s" "$(echo "$folder_s / 24" | bc -l)"
 printf 'folder / (single x 24 / cores): %.2fx (floor: at most 1.3x)\n' "$(echo "$folder_s / ($single_s * 24 / $cores)" | bc -l)"
 printf 'folder / (single on one core x 24 / cores): %.2fx (the cores'"'"' use)\n' "$(echo "$folder_s / ($one_s * 24 / $cores)" | bc -l)"
+printf 'every recording alone: %.2f s in all; folder / (that / cores): %.2fx (the floor with each recording'"'"'s own time)\n' "$each_alone" "$(echo "$folder_s / ($each_alone / $cores)" | bc -l)"
 for i in 0 1 2; do
   printf '  round %d: %.2fx\n' "$((i + 1))" "$(echo "${folders[$i]} / (${singles[$i]} * 24 / $cores)" | bc -l)"
 done
