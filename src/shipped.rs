@@ -26,6 +26,7 @@ const FILES: &[Shipped] = &[
     ship!("assets/models/3d-a/config.json"),
     ship!("assets/models/3d-a/anchors.json"),
     ship!("assets/models/3d-a/model.safetensors"),
+    ship!("assets/models/3d-a/calibration.json"),
     ship!("recordings/neuweiler-synth/data/02_recordingMeta.csv"),
     ship!("recordings/neuweiler-synth/data/02_tracksMeta.csv"),
     ship!("recordings/neuweiler-synth/data/02_tracks.csv"),
@@ -113,6 +114,24 @@ mod tests {
         let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
         for (path, bytes) in FILES {
             assert_eq!(std::fs::read(root.join(path)).unwrap(), *bytes, "{path}");
+        }
+    }
+
+    /// Every file of the default model that loading it reads is embedded, its calibration
+    /// included: an installed binary predicts as the checkout's model does.
+    #[test]
+    fn the_default_model_is_embedded_whole() {
+        let model = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets/models/3d-a");
+        for name in [
+            "config.json",
+            "anchors.json",
+            "model.safetensors",
+            crate::model::CALIBRATION_FILE,
+        ] {
+            if model.join(name).exists() {
+                let path = format!("assets/models/3d-a/{name}");
+                assert!(FILES.iter().any(|(p, _)| *p == path), "{path}");
+            }
         }
     }
 }
