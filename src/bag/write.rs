@@ -333,7 +333,7 @@ pub fn write_mcap(
 ) -> Result<ConvertStats, BagError> {
     write_via_temporary(
         path,
-        |tmp| write_to(recording, site, lanelet2, tmp, progress),
+        |tmp| write_to(recording, site, lanelet2, tmp, path, progress),
         |source| BagError::Io {
             path: path.to_path_buf(),
             source,
@@ -448,11 +448,14 @@ fn write_start_records<W: std::io::Write + std::io::Seek>(
     Ok(())
 }
 
+/// Writes the MCAP into `path` (the temporary file); errors of the content name the
+/// `destination` that would have been written.
 fn write_to(
     recording: &Recording,
     site: Option<&Site>,
     lanelet2: Option<&Lanelet2Map>,
     path: &Path,
+    destination: &Path,
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<ConvertStats, BagError> {
     let io_error = |source| BagError::Io {
@@ -571,7 +574,17 @@ fn write_to(
             let grid = grid
                 .join()
                 .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
-                .map_err(|e| BagError::content(path, e))?;
+                .map_err(|e| {
+                    let image = match recording.background_png.is_empty() {
+                        false => format!(
+                            "{:02}{}",
+                            recording.meta.recording_id,
+                            super::BACKGROUND_SUFFIX
+                        ),
+                        true => "the background drawn from the site".to_string(),
+                    };
+                    BagError::content(destination, format!("{image}: {e}"))
+                })?;
             encode(&grid, &mut buffer).map_err(|e| encode_error("the ground grid", e))?;
             sink.put(&mut writer, channels.ground, 0, &buffer)
                 .map_err(&fail)?;

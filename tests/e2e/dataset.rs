@@ -365,6 +365,33 @@ fn a_recording_without_its_background_converts_with_one_drawn_from_the_site() {
 }
 
 #[test]
+fn a_damaged_background_is_an_error_that_names_it_and_writes_nothing() {
+    let folder = respelled_embedded(|_, text| text);
+    let png = folder.path().join("data/02_background.png");
+    let bytes = std::fs::read(&png).unwrap();
+    // The PNG signature and header intact, the image data cut short.
+    std::fs::write(&png, &bytes[..bytes.len() / 3]).unwrap();
+    let out = tempfile::tempdir().unwrap();
+    let mcap = out.path().join("02.mcap");
+    let stderr = run_err(&[
+        "convert",
+        folder.path().to_str().unwrap(),
+        "-o",
+        mcap.to_str().unwrap(),
+    ]);
+    assert!(
+        stderr.contains("02_background.png") && stderr.contains("02.mcap"),
+        "{stderr}"
+    );
+    assert!(!stderr.contains(".02.mcap.tmp"), "{stderr}");
+    assert_eq!(
+        std::fs::read_dir(out.path()).unwrap().count(),
+        0,
+        "nothing written"
+    );
+}
+
+#[test]
 fn derived_counts_that_disagree_are_warnings_and_strict_refuses_them() {
     let folder = respelled_embedded(|name, text| match name {
         "02_recordingMeta.csv" => {
