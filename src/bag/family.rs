@@ -117,10 +117,8 @@ fn write_to(
     };
     let fail = mcap_error(path);
     let file = File::create(path).map_err(io_error)?;
-    let options = super::write_options();
-    let mut writer = options
-        .create(BufWriter::with_capacity(1 << 20, file))
-        .map_err(&fail)?;
+    let mut writer =
+        super::McapWriter::new(BufWriter::with_capacity(1 << 20, file)).map_err(&fail)?;
     let rows_schema = writer
         .add_schema(
             proto::LEVELX_ROWS_SCHEMA,
@@ -288,9 +286,9 @@ fn write_to(
         sink.put(&mut writer, scene_channel, nanos, &scene_bytes)
             .map_err(&fail)?;
     }
-    writer.finish().map_err(&fail)?;
     let file = writer
-        .into_inner()
+        .finish()
+        .map_err(&fail)?
         .into_inner()
         .map_err(|e| io_error(e.into_error()))?;
     Ok(ConvertStats {

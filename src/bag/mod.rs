@@ -8,6 +8,7 @@
 //! Chunks are zstd-compressed and indexed; log time = publish time = frame / frameRate from
 //! the recording's start; the same input always gives the same bytes.
 
+mod container;
 mod family;
 mod file;
 mod lanelets;
@@ -20,6 +21,7 @@ pub mod proto;
 
 use std::path::PathBuf;
 
+pub(crate) use container::McapWriter;
 pub use family::{FamilyInfo, export_family, family_info, is_family, write_family_mcap};
 pub use lanelets::dataset_map_file;
 pub(crate) use lanelets::lanelet2_scene;
@@ -135,18 +137,6 @@ impl BagError {
     }
 }
 
-/// The writer options of every MCAP roundview writes: zstd (level 1) chunks of 4 MB with
-/// message indexes, the empty profile, the library named.
-pub(crate) fn write_options() -> mcap::WriteOptions {
-    mcap::WriteOptions::new()
-        .compression(Some(mcap::Compression::Zstd))
-        .compression_level(1)
-        .compression_threads(0)
-        .chunk_size(Some(4 * 1024 * 1024))
-        .profile("")
-        .library(format!("roundview {}", env!("CARGO_PKG_VERSION")))
-}
-
 /// Writes messages in order, numbering them: log time = publish time.
 #[derive(Debug, Default)]
 pub(crate) struct Sequencer {
@@ -157,9 +147,9 @@ pub(crate) struct Sequencer {
 
 impl Sequencer {
     /// Writes one message on a channel the writer knows.
-    pub(crate) fn put<W: std::io::Write + std::io::Seek>(
+    pub(crate) fn put<W: std::io::Write>(
         &mut self,
-        writer: &mut mcap::Writer<W>,
+        writer: &mut McapWriter<W>,
         channel_id: u16,
         nanos: u64,
         data: &[u8],

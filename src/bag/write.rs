@@ -7,14 +7,14 @@ use std::io::BufWriter;
 use std::path::Path;
 
 use foxglove::Encode;
+use mcap::Attachment;
 use mcap::records::Metadata;
-use mcap::{Attachment, Writer};
 use prost::Message;
 
 #[cfg(test)]
 use super::proto::TrackFrame;
 use super::proto::{self, TracksMeta};
-use super::{BagError, Sequencer, scene};
+use super::{BagError, McapWriter, Sequencer, scene};
 use crate::fsio::write_via_temporary;
 use crate::round::{Recording, recording_meta_fields};
 use crate::site::lanelet2::Lanelet2Map;
@@ -65,8 +65,8 @@ fn mcap_error(path: &Path) -> impl Fn(mcap::McapError) -> BagError + '_ {
     }
 }
 
-pub(crate) fn add_foxglove_channel<T: Encode, W: std::io::Write + std::io::Seek>(
-    writer: &mut Writer<W>,
+pub(crate) fn add_foxglove_channel<T: Encode, W: std::io::Write>(
+    writer: &mut McapWriter<W>,
     topic: &str,
     latched: bool,
 ) -> Result<u16, mcap::McapError> {
@@ -87,8 +87,8 @@ fn channel_metadata(latched: bool) -> BTreeMap<String, String> {
     metadata
 }
 
-fn add_channels<W: std::io::Write + std::io::Seek>(
-    writer: &mut Writer<W>,
+fn add_channels<W: std::io::Write>(
+    writer: &mut McapWriter<W>,
     with_site: bool,
     with_lanelet2: bool,
     with_spelling: bool,
@@ -343,8 +343,8 @@ pub fn write_mcap(
 
 /// Writes the records before the messages: the recording's metadata, the source record and
 /// the attachments.
-fn write_start_records<W: std::io::Write + std::io::Seek>(
-    writer: &mut mcap::Writer<W>,
+fn write_start_records<W: std::io::Write>(
+    writer: &mut McapWriter<W>,
     recording: &Recording,
     site: Option<&Site>,
     lanelet2: Option<&Lanelet2Map>,
@@ -463,11 +463,8 @@ fn write_to(
         source,
     };
     let file = File::create(path).map_err(io_error)?;
-    let options = super::write_options();
     let fail = mcap_error(path);
-    let mut writer = options
-        .create(BufWriter::with_capacity(1 << 20, file))
-        .map_err(&fail)?;
+    let mut writer = McapWriter::new(BufWriter::with_capacity(1 << 20, file)).map_err(&fail)?;
     let channels = add_channels(
         &mut writer,
         site.is_some(),
@@ -607,8 +604,7 @@ fn write_to(
         }
         Ok(())
     })?;
-    writer.finish().map_err(&fail)?;
-    let inner = writer.into_inner();
+    let inner = writer.finish().map_err(&fail)?;
     let file = inner.into_inner().map_err(|e| io_error(e.into_error()))?;
     let bytes = file.metadata().map_err(io_error)?.len();
     progress(total, total);

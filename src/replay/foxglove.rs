@@ -61,7 +61,7 @@ struct Channels {
 
 /// An MCAP being written with a replay's review content.
 pub(crate) struct ReviewMcap {
-    writer: mcap::Writer<BufWriter<File>>,
+    writer: bag::McapWriter<BufWriter<File>>,
     path: PathBuf,
     sink: Sequencer,
     channels: Channels,
@@ -122,9 +122,8 @@ impl ReviewMcap {
             path: path.to_path_buf(),
             source,
         })?;
-        let mut writer = bag::write_options()
-            .create(BufWriter::with_capacity(1 << 20, file))
-            .map_err(fail)?;
+        let mut writer =
+            bag::McapWriter::new(BufWriter::with_capacity(1 << 20, file)).map_err(fail)?;
         let channels = Channels {
             tf: bag::add_foxglove_channel::<foxglove::schemas::FrameTransforms, _>(
                 &mut writer,
@@ -443,9 +442,14 @@ impl ReviewMcap {
     }
 
     /// Writes the summary and the index; the file is complete.
-    pub fn finish(mut self) -> Result<(), ReplayError> {
-        self.writer.finish().map_err(self.fail())?;
-        let inner = self.writer.into_inner();
+    pub fn finish(self) -> Result<(), ReplayError> {
+        let path = self.path.clone();
+        let inner = self.writer.finish().map_err(|source| {
+            ReplayError::Bag(BagError::Mcap {
+                path: path.clone(),
+                source,
+            })
+        })?;
         inner.into_inner().map_err(|e| ReplayError::Io {
             path: self.path.clone(),
             source: e.into_error(),
@@ -483,8 +487,8 @@ fn ego_lines(ego: &EgoDrawing) -> Vec<LinePrimitive> {
     lines
 }
 
-fn add_json_channel<W: std::io::Write + std::io::Seek>(
-    writer: &mut mcap::Writer<W>,
+fn add_json_channel<W: std::io::Write>(
+    writer: &mut bag::McapWriter<W>,
     topic: &str,
     schema: &str,
 ) -> Result<u16, mcap::McapError> {
