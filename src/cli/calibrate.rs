@@ -12,7 +12,7 @@ use clap::{Args, ValueEnum};
 use super::inputs;
 use roundview::dataset::Split;
 use roundview::metrics::{Figures, ScaleFit, evaluate_model, mode_terms, radii_sq, truth_of};
-use roundview::model::{CALIBRATION_FILE, Objective, Predictor, SigmaScale};
+use roundview::model::{CALIBRATION_FILE, COMMAND_FILE, Objective, Predictor, SigmaScale};
 use roundview::round::RecordingIds;
 
 /// Arguments of `roundview calibrate`.
@@ -183,6 +183,7 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<()> {
         calibration
             .save(&args.model)
             .context("failed to write the calibration")?;
+        record_command(&args.model)?;
         let _ = writeln!(
             out,
             "wrote {}",
@@ -190,4 +191,66 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<()> {
         );
     }
     super::print(&out)
+}
+
+/// The line before a calibration's command in a model's `command.txt`.
+const CALIBRATION_NOTE: &str = "# then the calibration of its deviations:";
+
+/// Adds this command to the model directory's `command.txt` after the training commands, in
+/// place of an earlier calibration's (the file then says how every file of the directory was
+/// made).
+fn record_command(model: &std::path::Path) -> anyhow::Result<()> {
+    let path = model.join(COMMAND_FILE);
+    let earlier = std::fs::read_to_string(&path).unwrap_or_default();
+    let command: Vec<String> = std::env::args().collect();
+    Ok(roundview::fsio::write_atomically(
+        &path,
+        with_calibration_command(&earlier, &command.join(" ")).as_bytes(),
+    )?)
+}
+
+/// `commands` (a `command.txt`) with `command` as its calibration.
+fn with_calibration_command(commands: &str, command: &str) -> String {
+    without_calibration(commands) + CALIBRATION_NOTE + "\n" + command + "\n"
+}
+
+/// `commands` (a `command.txt`) without its calibration's command: training new weights into
+/// a directory removes its calibration.
+pub(super) fn without_calibration(commands: &str) -> String {
+    let mut kept = String::new();
+    let mut lines = commands.lines();
+    while let Some(line) = lines.next() {
+        if line.starts_with(CALIBRATION_NOTE.trim_end_matches(':')) {
+            lines.next();
+            continue;
+        }
+        kept.push_str(line);
+        kept.push('\n');
+    }
+    kept
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_new_calibration_replaces_the_last_in_the_commands() {
+        let trained = "roundview train d -o m\n";
+        let once = with_calibration_command(trained, "roundview calibrate d --model m");
+        assert_eq!(
+            once,
+            "roundview train d -o m\n# then the calibration of its deviations:\n\
+             roundview calibrate d --model m\n"
+        );
+        let resumed = once + "roundview train d --resume -o m\n";
+        let again =
+            with_calibration_command(&resumed, "roundview calibrate d --model m --fit coverage");
+        assert_eq!(
+            again,
+            "roundview train d -o m\nroundview train d --resume -o m\n\
+             # then the calibration of its deviations:\n\
+             roundview calibrate d --model m --fit coverage\n"
+        );
+    }
 }

@@ -230,6 +230,7 @@ pub fn run(args: TrainArgs, progress: bool) -> anyhow::Result<()> {
     };
     let mut commands = earlier
         .and_then(|dir| std::fs::read_to_string(dir.join(COMMAND_FILE)).ok())
+        .map(|commands| super::calibrate::without_calibration(&commands))
         .unwrap_or_default();
     commands.push_str(&(command.join(" ") + "\n"));
     roundview::fsio::write_atomically(&args.out.join(COMMAND_FILE), commands.as_bytes())?;

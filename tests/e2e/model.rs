@@ -334,6 +334,19 @@ fn calibrate_fits_a_scale_per_step_that_eval_applies_and_can_leave_out() {
             .unwrap();
     assert_eq!(written["objective"], "coverage");
     assert_ne!(eval(&[]), before);
+    // command.txt says how the calibration was made: the latest one, after the training.
+    let commands = std::fs::read_to_string(model.join("command.txt")).unwrap();
+    let lines: Vec<&str> = commands.lines().collect();
+    assert_eq!(
+        lines.iter().filter(|l| l.contains(" calibrate ")).count(),
+        1,
+        "{commands}"
+    );
+    assert!(
+        lines.last().unwrap().ends_with("--fit coverage"),
+        "{commands}"
+    );
+    assert!(lines[0].contains(" train "), "{commands}");
     // A damaged calibration is refused, naming the file.
     std::fs::write(model.join("calibration.json"), "{\"per_step\": [1.0]}").unwrap();
     let stderr = run_err(&["eval", &data, "--models", model.to_str().unwrap()]);
@@ -341,6 +354,8 @@ fn calibrate_fits_a_scale_per_step_that_eval_applies_and_can_leave_out() {
     // New weights in the directory leave no calibration of the old ones behind.
     train_quick(&data, &model, "1", "256", &[]);
     assert!(!model.join("calibration.json").exists());
+    let commands = std::fs::read_to_string(model.join("command.txt")).unwrap();
+    assert!(!commands.contains(" calibrate "), "{commands}");
 }
 
 #[test]
