@@ -208,6 +208,12 @@ impl<W: Write> McapWriter<W> {
     /// named as the library), with as many compression threads as the machine has cores.
     pub(crate) fn new(out: W) -> Result<McapWriter<W>, McapError> {
         let threads = std::thread::available_parallelism().map_or(1, |n| n.get().min(8));
+        McapWriter::with_threads(out, threads)
+    }
+
+    /// As [`McapWriter::new`], with `threads` compression threads (the file is the same,
+    /// byte for byte, whatever their number).
+    pub(crate) fn with_threads(out: W, threads: usize) -> Result<McapWriter<W>, McapError> {
         let mut writer = McapWriter {
             out: Counted {
                 inner: out,
@@ -219,7 +225,7 @@ impl<W: Write> McapWriter<W> {
             channels: Vec::new(),
             chunk: OpenChunk::default(),
             pending: VecDeque::new(),
-            compressors: Compressors::start(threads)?,
+            compressors: Compressors::start(threads.max(1))?,
             spare: Vec::new(),
             chunk_indexes: Vec::new(),
             attachment_indexes: Vec::new(),

@@ -9,7 +9,11 @@ type Sent = (u16, u64, Vec<u8>);
 
 /// A file of several chunks on two channels, an attachment and metadata among them.
 fn written() -> (Vec<u8>, Vec<Sent>) {
-    let mut writer = McapWriter::new(Vec::new()).unwrap();
+    written_on(2)
+}
+
+fn written_on(threads: usize) -> (Vec<u8>, Vec<Sent>) {
+    let mut writer = McapWriter::with_threads(Vec::new(), threads).unwrap();
     let schema = writer
         .add_schema("test.Bytes", "protobuf", b"schema")
         .unwrap();
@@ -168,6 +172,13 @@ fn the_data_section_and_the_summary_carry_their_crcs() {
         .stream_chunk(&damaged, index)
         .and_then(|messages| messages.collect());
     assert!(outcome.is_err());
+}
+
+#[test]
+fn the_file_is_the_same_whatever_the_number_of_compression_threads() {
+    let (one, _) = written_on(1);
+    assert_eq!(written_on(3).0, one);
+    assert_eq!(written_on(2).0, one);
 }
 
 #[test]
