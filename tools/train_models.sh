@@ -48,4 +48,4 @@ fi
 ood=()
 if [ -n "${OOD:-}" ]; then ood=(--ood-data "$OOD"); fi
 "$roundview" eval "$data" --max-samples 20000 --models "$out/2d,$out/3d,$out/3d-m,$out/3d-a" \
-  --compare 3D-A-W,3D "${ood[@]}" --json="$out/eval.json"
+  --compare 3D-A-W,3D --compare 3D-A-W,3D-M "${ood[@]}" --json="$out/eval.json"
