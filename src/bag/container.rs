@@ -302,12 +302,13 @@ impl<W: Write> McapWriter<W> {
         Ok(id)
     }
 
-    /// Writes one message on a channel added before, into the open chunk; a chunk past
-    /// [`CHUNK_SIZE`] goes to the compression threads.
-    pub(crate) fn write_to_known_channel(
+    /// Writes one message on a channel added before, its bytes appended by `encode` straight
+    /// into the open chunk (no copy of them on the way); a chunk past [`CHUNK_SIZE`] goes to
+    /// the compression threads.
+    pub(crate) fn write_encoded(
         &mut self,
         header: &MessageHeader,
-        data: &[u8],
+        encode: impl FnOnce(&mut Vec<u8>),
     ) -> Result<(), McapError> {
         if header.channel_id == 0 || usize::from(header.channel_id) > self.channels.len() {
             return Err(McapError::UnknownChannel(
@@ -319,7 +320,7 @@ impl<W: Write> McapWriter<W> {
         if chunk.records.capacity() == 0 {
             chunk.records = self.spare.pop().unwrap_or_default().records;
             chunk.records.clear();
-            chunk.records.reserve(CHUNK_SIZE + data.len() + 64);
+            chunk.records.reserve(CHUNK_SIZE + CHUNK_SIZE / 4);
         }
         let time = header.log_time;
         chunk
@@ -331,13 +332,17 @@ impl<W: Write> McapWriter<W> {
                 offset: chunk.records.len() as u64,
             });
         let records = &mut chunk.records;
+        let start = records.len();
         records.push(op::MESSAGE);
-        records.extend_from_slice(&(22 + data.len() as u64).to_le_bytes());
+        records.extend_from_slice(&[0; 8]);
         records.extend_from_slice(&header.channel_id.to_le_bytes());
         records.extend_from_slice(&header.sequence.to_le_bytes());
         records.extend_from_slice(&header.log_time.to_le_bytes());
         records.extend_from_slice(&header.publish_time.to_le_bytes());
-        records.extend_from_slice(data);
+        encode(records);
+        // The record's length: everything after its opcode and the length itself.
+        let length = (records.len() - start - 9) as u64;
+        records[start + 1..start + 9].copy_from_slice(&length.to_le_bytes());
         chunk.bounds = Some(widen(chunk.bounds, time));
         self.message_bounds = Some(widen(self.message_bounds, time));
         *self.message_counts.entry(header.channel_id).or_default() += 1;

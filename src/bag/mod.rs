@@ -154,16 +154,27 @@ impl Sequencer {
         nanos: u64,
         data: &[u8],
     ) -> Result<(), mcap::McapError> {
+        self.put_encoded(writer, channel_id, nanos, |out| out.extend_from_slice(data))
+    }
+
+    /// Writes one message whose bytes `encode` appends straight into the writer's chunk.
+    pub(crate) fn put_encoded<W: std::io::Write>(
+        &mut self,
+        writer: &mut McapWriter<W>,
+        channel_id: u16,
+        nanos: u64,
+        encode: impl FnOnce(&mut Vec<u8>),
+    ) -> Result<(), mcap::McapError> {
         self.sequence += 1;
         self.messages += 1;
-        writer.write_to_known_channel(
+        writer.write_encoded(
             &mcap::records::MessageHeader {
                 channel_id,
                 sequence: self.sequence,
                 log_time: nanos,
                 publish_time: nanos,
             },
-            data,
+            encode,
         )
     }
 }

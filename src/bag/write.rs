@@ -253,21 +253,11 @@ fn tracks_meta(recording: &Recording) -> TracksMeta {
     }
 }
 
-/// Frames the encoding thread hands over at a time: one hand-over per frame cost a wake-up
-/// of the other thread per frame (tens of thousands a recording).
-const FRAMES_PER_BATCH: usize = 64;
-/// Batches encoded ahead of the writing.
-const BATCHES_IN_FLIGHT: usize = 4;
-
-/// The encoded messages of one frame, ready to write.
-struct EncodedFrame {
-    nanos: u64,
-    messages: Vec<(u16, Vec<u8>)>,
-}
+/// Frames between two progress reports.
+const FRAMES_PER_REPORT: usize = 64;
 
 /// The channels of the per-frame messages, and the conversion of the location fixes (none
 /// outside UTM's latitudes).
-#[derive(Clone, Copy)]
 struct FrameChannels {
     tracks: u16,
     speeds: u16,
@@ -277,42 +267,51 @@ struct FrameChannels {
     wgs84: Option<crate::site::wgs84::LocalWgs84>,
 }
 
-fn encode_frame(
-    recording: &Recording,
-    metadata: &[Vec<u8>],
-    frame: u32,
-    rows: &[usize],
+/// What every frame's messages share: the recording, its road users' metadata, the frame rate
+/// and the road users' lifetime.
+struct FrameContext<'a> {
+    recording: &'a Recording,
+    metadata: &'a [Vec<u8>],
     rate: f64,
     lifetime_nanos: u64,
     channels: FrameChannels,
-) -> Result<EncodedFrame, String> {
-    let nanos = super::frame_nanos(frame, rate);
-    let mut track_bytes = Vec::with_capacity(rows.len() * 130 + 64);
-    encode_track_frame(recording, frame, rows, &mut track_bytes);
-    let mut scene_bytes = Vec::with_capacity(rows.len() * 160);
-    scene::encode_road_users(
+}
+
+/// Writes one frame's messages, each encoded straight into the writer's chunk: the track
+/// frame, the speeds, the road users, the vehicles' poses and (where the recording has a
+/// place on the globe) the location fixes.
+fn write_frame<W: std::io::Write>(
+    writer: &mut McapWriter<W>,
+    sink: &mut Sequencer,
+    context: &FrameContext,
+    frame: u32,
+    rows: &[usize],
+) -> Result<(), mcap::McapError> {
+    let FrameContext {
         recording,
         metadata,
-        rows,
-        nanos,
+        rate,
         lifetime_nanos,
-        &mut scene_bytes,
-    );
-    let mut pose_bytes = Vec::with_capacity(rows.len() * 80 + 32);
-    scene::encode_vehicle_poses(recording, rows, nanos, &mut pose_bytes);
+        channels,
+    } = context;
+    let nanos = super::frame_nanos(frame, *rate);
+    sink.put_encoded(writer, channels.tracks, nanos, |out| {
+        encode_track_frame(recording, frame, rows, out)
+    })?;
     let speeds = proto::RoadUserSpeeds::at(recording, frame, rows);
-    let mut messages = vec![
-        (channels.tracks, track_bytes),
-        (channels.speeds, speeds.encode_to_vec()),
-        (channels.road_users, scene_bytes),
-        (channels.poses, pose_bytes),
-    ];
+    sink.put_encoded(writer, channels.speeds, nanos, |out| speeds.encode_raw(out))?;
+    sink.put_encoded(writer, channels.road_users, nanos, |out| {
+        scene::encode_road_users(recording, metadata, rows, nanos, *lifetime_nanos, out)
+    })?;
+    sink.put_encoded(writer, channels.poses, nanos, |out| {
+        scene::encode_vehicle_poses(recording, rows, nanos, out)
+    })?;
     if let Some(wgs84) = &channels.wgs84 {
-        let mut fix_bytes = Vec::with_capacity(rows.len() * 48);
-        scene::encode_location_fixes(recording, rows, nanos, wgs84, &mut fix_bytes);
-        messages.push((channels.location_fixes, fix_bytes));
+        sink.put_encoded(writer, channels.location_fixes, nanos, |out| {
+            scene::encode_location_fixes(recording, rows, nanos, wgs84, out)
+        })?;
     }
-    Ok(EncodedFrame { nanos, messages })
+    Ok(())
 }
 
 fn encode<T: Encode>(message: &T, buffer: &mut Vec<u8>) -> Result<(), String> {
@@ -491,48 +490,25 @@ fn write_to(
     let total = frames.len() as u64;
     let metadata = &scene::encode_road_user_metadata(recording);
     let mut sink = Sequencer::default();
-    // Two threads beside this one, from the start: one decodes the background into the ground
-    // grid, one encodes the per-frame messages, while this one writes the records before them
-    // and then writes and compresses the frames.
+    // The ground grid is decoded from the background on a thread of its own while this one
+    // writes the records before it; then this one encodes the frames into the chunks, which
+    // the writer's threads compress.
     std::thread::scope(|scope| -> Result<(), BagError> {
         let grid = image.map(|png| scope.spawn(move || scene::ground_grid(png, meters_per_px)));
-        let (sender, receiver) =
-            std::sync::mpsc::sync_channel::<Result<Vec<EncodedFrame>, String>>(BATCHES_IN_FLIGHT);
-        let frames = &frames;
-        let rows = &rows;
-        let channel_ids = FrameChannels {
-            tracks: channels.tracks,
-            speeds: channels.speeds,
-            road_users: channels.road_users,
-            poses: channels.poses,
-            location_fixes: channels.location_fixes,
-            wgs84: scene::wgs84_of(recording),
+        let context = FrameContext {
+            recording,
+            metadata,
+            rate,
+            lifetime_nanos,
+            channels: FrameChannels {
+                tracks: channels.tracks,
+                speeds: channels.speeds,
+                road_users: channels.road_users,
+                poses: channels.poses,
+                location_fixes: channels.location_fixes,
+                wgs84: scene::wgs84_of(recording),
+            },
         };
-        scope.spawn(move || {
-            for (frames, rows) in frames
-                .chunks(FRAMES_PER_BATCH)
-                .zip(rows.chunks(FRAMES_PER_BATCH))
-            {
-                let batch = frames
-                    .iter()
-                    .zip(rows)
-                    .map(|(&frame, rows)| {
-                        encode_frame(
-                            recording,
-                            metadata,
-                            frame,
-                            rows,
-                            rate,
-                            lifetime_nanos,
-                            channel_ids,
-                        )
-                    })
-                    .collect();
-                if sender.send(batch).is_err() {
-                    break;
-                }
-            }
-        });
         write_start_records(
             &mut writer,
             recording,
@@ -591,16 +567,11 @@ fn write_to(
         sink.put(&mut writer, channels.tf, 0, &buffer)
             .map_err(&fail)?;
 
-        let mut done = 0u64;
-        for batch in receiver.iter() {
-            for encoded in batch.map_err(|e| encode_error("a frame", e))? {
-                for (channel_id, data) in &encoded.messages {
-                    sink.put(&mut writer, *channel_id, encoded.nanos, data)
-                        .map_err(&fail)?;
-                }
+        for (i, (&frame, rows)) in frames.iter().zip(&rows).enumerate() {
+            write_frame(&mut writer, &mut sink, &context, frame, rows).map_err(&fail)?;
+            if (i + 1) % FRAMES_PER_REPORT == 0 {
+                progress(i as u64 + 1, total);
             }
-            done += FRAMES_PER_BATCH as u64;
-            progress(done.min(total), total);
         }
         Ok(())
     })?;

@@ -1,5 +1,6 @@
 //! Reading one recording's four files into a validated [`Recording`].
 
+use rayon::prelude::*;
 use std::path::Path;
 
 use super::dataset::RecordingFiles;
@@ -333,24 +334,54 @@ fn read_tracks(
     tracks_meta: &[TrackMeta],
 ) -> Result<Tracks, RoundError> {
     let table = Table::read(path, &TRACKS_COLUMNS)?;
-    check_recording_id(&table, &table.ints("recordingId"), meta)?;
+    // The columns are copied out of polars' chunks on every core: each copy is the first
+    // touch of a fresh vector, which on a virtual machine costs about as much as the parse.
+    let mut ints = ["recordingId", "trackId", "frame", "trackLifetime"]
+        .par_iter()
+        .map(|name| table.ints(name))
+        .collect::<Vec<_>>()
+        .into_iter();
+    let mut int = || ints.next().unwrap_or_default();
+    let (recording_id, track_id, frame, track_lifetime) = (int(), int(), int(), int());
+    check_recording_id(&table, &recording_id, meta)?;
+    // In the order of the fields below.
+    let mut floats = [
+        "xCenter",
+        "yCenter",
+        "heading",
+        "width",
+        "length",
+        "xVelocity",
+        "yVelocity",
+        "xAcceleration",
+        "yAcceleration",
+        "lonVelocity",
+        "latVelocity",
+        "lonAcceleration",
+        "latAcceleration",
+    ]
+    .par_iter()
+    .map(|name| table.floats(name))
+    .collect::<Vec<_>>()
+    .into_iter();
+    let mut float = || floats.next().unwrap_or_default();
     let tracks = Tracks {
-        track_id: non_negative(&table, "trackId", &table.ints("trackId"))?,
-        frame: non_negative(&table, "frame", &table.ints("frame"))?,
-        track_lifetime: non_negative(&table, "trackLifetime", &table.ints("trackLifetime"))?,
-        x_m: table.floats("xCenter"),
-        y_m: table.floats("yCenter"),
-        heading_deg: table.floats("heading"),
-        width_m: table.floats("width"),
-        length_m: table.floats("length"),
-        vx_mps: table.floats("xVelocity"),
-        vy_mps: table.floats("yVelocity"),
-        ax_mps2: table.floats("xAcceleration"),
-        ay_mps2: table.floats("yAcceleration"),
-        lon_velocity_mps: table.floats("lonVelocity"),
-        lat_velocity_mps: table.floats("latVelocity"),
-        lon_acceleration_mps2: table.floats("lonAcceleration"),
-        lat_acceleration_mps2: table.floats("latAcceleration"),
+        track_id: non_negative(&table, "trackId", &track_id)?,
+        frame: non_negative(&table, "frame", &frame)?,
+        track_lifetime: non_negative(&table, "trackLifetime", &track_lifetime)?,
+        x_m: float(),
+        y_m: float(),
+        heading_deg: float(),
+        width_m: float(),
+        length_m: float(),
+        vx_mps: float(),
+        vy_mps: float(),
+        ax_mps2: float(),
+        ay_mps2: float(),
+        lon_velocity_mps: float(),
+        lat_velocity_mps: float(),
+        lon_acceleration_mps2: float(),
+        lat_acceleration_mps2: float(),
     };
     check_track_rows(&table, &tracks, tracks_meta)?;
     Ok(tracks)

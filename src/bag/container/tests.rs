@@ -59,14 +59,14 @@ fn written_on(threads: usize) -> (Vec<u8>, Vec<Sent>) {
             .map(|j| ((i * 31 + j * j) % 251) as u8)
             .collect();
         writer
-            .write_to_known_channel(
+            .write_encoded(
                 &MessageHeader {
                     channel_id: channel,
                     sequence: i as u32,
                     log_time: 1000 + i * 40,
                     publish_time: 1000 + i * 40,
                 },
-                &data,
+                |out| out.extend_from_slice(&data),
             )
             .unwrap();
         sent.push((channel, 1000 + i * 40, data));
@@ -195,7 +195,7 @@ fn unknown_ids_are_errors() {
         publish_time: 0,
     };
     assert!(matches!(
-        writer.write_to_known_channel(&header, b""),
+        writer.write_encoded(&header, |_| {}),
         Err(McapError::UnknownChannel(7, 1))
     ));
 }
