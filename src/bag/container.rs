@@ -1,14 +1,16 @@
 //! The MCAP container as roundview writes it, with its chunks compressed on several threads.
 //!
-//! The layout is the one the `mcap` crate's writer gives (<https://mcap.dev/spec>): the magic,
-//! a Header record, then the data section (the schemas and channels when they are added,
-//! metadata and attachments where they are written, and the messages in zstd chunks of about
-//! [`CHUNK_SIZE`] bytes, each followed by its message indexes), a DataEnd record with the data
-//! section's CRC, the summary (schemas, channels, statistics, chunk, attachment and metadata
-//! indexes, each group listed in a summary offset), the Footer with the summary's CRC, and
-//! the magic again. The records are the `mcap` crate's own types and serialisations; what is
-//! roundview's is only where the compression runs. That crate's writer compresses each chunk
-//! as a stream on the writing thread, message by message, and has no way to take a chunk
+//! The layout follows the spec (<https://mcap.dev/spec>) and the `mcap` crate's writer: the
+//! magic, a Header record, then the data section (the schemas and channels where they are
+//! added, metadata and attachments where they are written, and the messages in zstd chunks of
+//! about [`CHUNK_SIZE`] bytes, each followed by its message indexes), a DataEnd record with the
+//! data section's CRC, the summary (schemas, channels, statistics, chunk, attachment and
+//! metadata indexes, each group listed in a summary offset), the Footer with the summary's
+//! CRC, and the magic again. One difference from that writer: it writes the schema and channel
+//! records into the chunk it has open (starting one), this one outside any chunk, which the
+//! spec allows as well. The records are the `mcap` crate's own types and serialisations; what
+//! is roundview's is where the compression runs. That crate's writer compresses each chunk as
+//! a stream on the writing thread, message by message, and has no way to take a chunk
 //! compressed elsewhere; here a chunk's records are gathered uncompressed, handed whole to a
 //! pool of compression threads, and written in order as they come back, so that a conversion
 //! compresses on every core while the frames are still being encoded.
@@ -29,8 +31,8 @@ use mcap::{Attachment, McapError, records::Metadata};
 /// chunk that passes it ends with the message that passed it).
 pub(crate) const CHUNK_SIZE: usize = 4 * 1024 * 1024;
 
-/// zstd level of the chunks: level 1, the fastest of the standard levels, which on this
-/// content compresses within a few per cent of the default level 3.
+/// zstd level of the chunks: level 1, the fastest of the standard levels (roundview's MCAP
+/// has always been written at it).
 const ZSTD_LEVEL: i32 = 1;
 
 /// The chunks' compression, as the Chunk record and the chunk index name it.
