@@ -47,5 +47,11 @@ if [ "$calibrate" != none ]; then
 fi
 ood=()
 if [ -n "${OOD:-}" ]; then ood=(--ood-data "$OOD"); fi
-"$roundview" eval "$data" --max-samples 20000 --models "$out/2d,$out/3d,$out/3d-m,$out/3d-a" \
-  --compare 3D-A-W,3D --compare 3D-A-W,3D-M "${ood[@]}" --json="$out/eval.json"
+# The variants trained, evaluated together; the paired comparisons where both rows exist.
+has() { echo "$variants" | grep -qx "$1"; }
+models=$(for v in 2d 3d 3d-m 3d-a; do if has "$v"; then echo "$out/$v"; fi; done | paste -sd, -)
+compare=()
+if has 3d-a && has 3d; then compare+=(--compare 3D-A-W,3D); fi
+if has 3d-a && has 3d-m; then compare+=(--compare 3D-A-W,3D-M); fi
+"$roundview" eval "$data" --max-samples 20000 --models "$models" \
+  "${compare[@]}" "${ood[@]}" --json="$out/eval.json"
