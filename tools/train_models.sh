@@ -4,20 +4,21 @@
 # together, in distribution and, with OOD set to a folder from tools/make_ood_sets.sh, out of
 # distribution. At the defaults this is how the shipped models were made (SEED=1; README,
 # "Where the models come from"): every epoch sees every training sample (MAX_SAMPLES 0;
-# about 430,000), 5 MSE epochs as the method, then 120 NLL epochs instead of its 3, in three
-# stages of 40 (NLL_EPOCHS="40 80 120"), the last 5 of each stage at a tenth of the learning
-# rate (DECAY_EPOCHS), the epoch of lowest validation loss over all 125 kept (the method's
-# rule); NLL_EPOCHS=40 is the one-stage schedule of earlier releases. Then `calibrate --fit
-# coverage` (CALIBRATE; `none` leaves it out): a deviation scale per step under which the
-# most probable mode's 2-sigma ellipse holds 86.5 % of the validation truths. SEED is the
-# training seed (the initialisation and the order of the samples). About 20 minutes per
-# stage and pair of models (an hour for the pair) on a 2-core machine with JOBS=2, which
-# trains two variants side by side, one core each. The figures use 20,000 evenly spaced
-# samples per set. OUT (default assets/models) is where the model folders go: train
-# elsewhere and copy them over once done, so that the shipped models stay usable meanwhile.
-# usage: [VARIANTS="3d-a 3d-m 3d 2d"] [JOBS=1] [SEED=1] [MSE_EPOCHS=5] [NLL_EPOCHS="40 80 120"] \
-#        [DECAY_EPOCHS=5] [CALIBRATE=coverage|likelihood|none] [OUT=assets/models] [OOD=DIR] \
-#        tools/train_models.sh DATASET_DIR [MAX_SAMPLES]
+# about 430,000), 5 MSE epochs as the method, then 160 NLL epochs instead of its 3, in four
+# stages of 40 (NLL_EPOCHS="40 80 120 160"), the last 5 of each stage at a tenth of the
+# learning rate (DECAY_EPOCHS), the epoch of lowest validation loss over all 165 kept (the
+# method's rule); NLL_EPOCHS=40 is the one-stage schedule of earlier releases. Then
+# `calibrate --fit coverage` (CALIBRATE; `none` leaves it out): a deviation scale per step
+# under which the most probable mode's 2-sigma ellipse holds 86.5 % of the validation truths.
+# SEED is the training seed (the initialisation and the order of the samples). About 20
+# minutes per stage and pair of models (80 minutes for the pair, under 3 hours for all four)
+# on a 2-core machine with JOBS=2, which trains two variants side by side, one core each.
+# The figures use 20,000 evenly spaced samples per set. OUT (default assets/models) is where
+# the model folders go: train elsewhere and copy them over once done, so that the shipped
+# models stay usable meanwhile.
+# usage: [VARIANTS="3d-a 3d-m 3d 2d"] [JOBS=1] [SEED=1] [MSE_EPOCHS=5] \
+#        [NLL_EPOCHS="40 80 120 160"] [DECAY_EPOCHS=5] [CALIBRATE=coverage|likelihood|none] \
+#        [OUT=assets/models] [OOD=DIR] tools/train_models.sh DATASET_DIR [MAX_SAMPLES]
 set -euo pipefail
 data="${1:?usage: tools/train_models.sh DATASET_DIR [MAX_SAMPLES]}"
 max="${2:-0}"
@@ -34,7 +35,7 @@ variants=$(printf '%s\n' ${VARIANTS:-3d-a 3d-m 3d 2d})
 # (its checkpoint and optimiser state) and trains on to that many NLL epochs in all, the last
 # DECAY_EPOCHS of every stage at the decayed rate; the kept epoch is the best of all of them.
 resume=()
-for nll in ${NLL_EPOCHS:-40 80 120}; do
+for nll in ${NLL_EPOCHS:-40 80 120 160}; do
   echo "$variants" | xargs -P "$jobs" -I{} \
     "$roundview" --quiet train "$data" --variant {} --seed "${SEED:-1}" \
     --max-samples-per-epoch "$max" --mse-epochs "${MSE_EPOCHS:-5}" \
