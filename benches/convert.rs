@@ -1,5 +1,7 @@
 //! Conversion throughput: RounD CSV -> MCAP and back, against polars parsing the same tracks
-//! CSV, measured in the same run (the ratios are what to compare across machines).
+//! CSV, measured in the same run (the ratios are what to compare across machines). The floor
+//! (convert within 1.3x of a bare polars parse plus a bare zstd level 1 of the same message
+//! bytes) is measured in interleaved rounds: parse, zstd, convert, again and again.
 //!
 //! `cargo bench --bench convert [-- DATASET_DIR]`: without a folder it simulates a 15-minute
 //! Neuweiler recording first.
@@ -100,8 +102,6 @@ fn main() {
         .expect("recordings")[0]
         .clone();
     let runs = 5;
-    let (parse_s, rows) = best_of(runs, || polars_parse(&files.tracks));
-    let (read_s, recording) = best_of(runs, || read_recording(&files).expect("read"));
     let mcap = scratch.path().join("bench.mcap");
     // As `roundview convert` reads: keeping the spelling, which writes the files back in
     // memory and compares them with the input.
@@ -109,20 +109,45 @@ fn main() {
         strict: false,
         keep_spelling: true,
     };
-    let (spelled_s, _) = best_of(runs, || {
-        read_recording_with(&files, keep_spelling).expect("read")
-    });
-    let (convert_s, stats) = best_of(runs, || {
+    let convert = || {
         let recording = read_recording_with(&files, keep_spelling)
             .expect("read")
             .recording;
         write_mcap(&recording, Some(&site), None, &mcap, &mut |_, _| {}).expect("convert")
+    };
+    let stats = convert();
+    let messages = message_bytes(&mcap);
+    // The floor's three measurements interleaved, round by round, so that the machine's
+    // noise falls on the baseline and on the conversion alike: the floor is judged on the
+    // best of each and on the median of the rounds' own ratios.
+    let rounds = 9;
+    let (mut parse, mut zstd, mut converts) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut rows, mut compressed) = (0, 0);
+    for _ in 0..rounds {
+        let (s, r) = best_of(1, || polars_parse(&files.tracks));
+        parse.push(s);
+        rows = r;
+        let (s, c) = best_of(1, || zstd_level_1(&messages));
+        zstd.push(s);
+        compressed = c;
+        converts.push(best_of(1, convert).0);
+    }
+    let best = |times: &[f64]| times.iter().copied().fold(f64::INFINITY, f64::min);
+    let (parse_s, zstd_s, convert_s) = (best(&parse), best(&zstd), best(&converts));
+    let mut ratios: Vec<f64> = (0..rounds)
+        .map(|i| converts[i] / (parse[i] + zstd[i]))
+        .collect();
+    ratios.sort_by(f64::total_cmp);
+    // The same conversion five times back to back, as the bench measured it before: each run
+    // reuses the pages the one before freed.
+    let (back_to_back_s, _) = best_of(runs, convert);
+    let (read_s, recording) = best_of(runs, || read_recording(&files).expect("read"));
+    let (spelled_s, _) = best_of(runs, || {
+        read_recording_with(&files, keep_spelling).expect("read")
     });
     let (write_s, _) = best_of(runs, || {
         write_mcap(&recording, Some(&site), None, &mcap, &mut |_, _| {}).expect("write")
     });
-    let messages = message_bytes(&mcap);
-    let (zstd_s, compressed) = best_of(runs, || zstd_level_1(&messages));
     let out = scratch.path().join("export");
     let (export_s, _) = best_of(runs, || {
         let bag = Bag::open(&mcap).expect("open");
@@ -168,10 +193,21 @@ fn main() {
     );
     let floor = parse_s + zstd_s;
     println!(
-        "convert against polars parse + bare zstd:  {:.2}x ({:.3} s against {:.3} s; floor 1.3x)",
+        "convert against polars parse + bare zstd:  {:.2}x ({:.3} s against {:.3} s, the best of {rounds} interleaved rounds; floor 1.3x)",
         convert_s / floor,
         convert_s,
         floor
+    );
+    println!(
+        "  the rounds' own ratios: median {:.2}x, {:.2}x to {:.2}x",
+        ratios[rounds / 2],
+        ratios[0],
+        ratios[rounds - 1]
+    );
+    println!(
+        "  five conversions back to back:          {:.2}x ({:.3} s)",
+        back_to_back_s / floor,
+        back_to_back_s
     );
     println!(
         "export (read MCAP + write CSV):            {:.3} s  ({:.2}x baseline, {:.2}x convert)",
