@@ -253,7 +253,7 @@ fn check_header(path: &Path, bytes: &[u8], columns: &[Column]) -> Result<(), Rou
 
 /// Lines after the header, not counting a final line break.
 fn count_data_lines(bytes: &[u8]) -> usize {
-    let breaks = bytes.iter().filter(|&&b| b == b'\n').count();
+    let breaks = memchr::memchr_iter(b'\n', bytes).count();
     let unterminated = usize::from(!bytes.is_empty() && bytes.last() != Some(&b'\n'));
     (breaks + unterminated).saturating_sub(1)
 }
