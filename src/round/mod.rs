@@ -4,6 +4,7 @@
 //! Reading checks everything the format promises and names the file, line and column of the
 //! first violation; writing reproduces files in RounD's number format byte for byte.
 
+mod canonical;
 mod dataset;
 mod error;
 mod number;

@@ -151,6 +151,9 @@ pub(crate) fn tracks_csv_is(recording: &Recording, input: &[u8]) -> bool {
     else {
         return false;
     };
+    if super::canonical::tracks_text_is_canonical(recording, rest) {
+        return true;
+    }
     let rows = recording.tracks.len();
     let group = 8 * rayon::current_num_threads().max(1);
     let starts: Vec<usize> = (0..rows).step_by(CSV_BLOCK_ROWS).collect();
