@@ -151,7 +151,10 @@ pub(crate) fn tracks_csv_is(recording: &Recording, input: &[u8]) -> bool {
     else {
         return false;
     };
-    if super::canonical::tracks_text_is_canonical(recording, rest) {
+    // The text alone can tell for the writer's own number style (four decimals in every float
+    // column); otherwise, and wherever the text cannot tell, the file is written back.
+    let fixed4 = spelling.styles.iter().all(|s| *s == NumberStyle::Fixed(4));
+    if fixed4 && super::canonical::tracks_text_is_canonical(recording, rest) {
         return true;
     }
     let rows = recording.tracks.len();
